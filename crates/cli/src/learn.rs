@@ -24,6 +24,13 @@ pub struct PlayArgs {
     /// Output folder (play.parquet + play.json).
     #[arg(long)]
     out: PathBuf,
+    /// Probability that the next activity is free reaching to a random point (default: the
+    /// play generator's).
+    #[arg(long)]
+    reach_probability: Option<f64>,
+    /// Probability that the next activity is a pause (default: the play generator's).
+    #[arg(long)]
+    pause_probability: Option<f64>,
     /// Print a summary as one JSON object on the last line.
     #[arg(long)]
     json: bool,
@@ -38,10 +45,27 @@ pub fn play(args: &PlayArgs) -> Result<()> {
             .progress_chars("=> "),
     );
     let t = std::time::Instant::now();
+    let defaults = PlayConfig::default();
     let config = PlayConfig {
         seed: args.seed,
-        ..PlayConfig::default()
+        reach_probability: args.reach_probability.unwrap_or(defaults.reach_probability),
+        pause_probability: args.pause_probability.unwrap_or(defaults.pause_probability),
+        ..defaults
     };
+    for (name, p) in [
+        ("--reach-probability", config.reach_probability),
+        ("--pause-probability", config.pause_probability),
+    ] {
+        if !(0.0..=1.0).contains(&p) {
+            bail!("{name} {p} is not a probability; give a number in [0, 1]");
+        }
+    }
+    if config.reach_probability + config.pause_probability > 1.0 {
+        bail!(
+            "--reach-probability + --pause-probability = {} exceeds 1; the rest is skills",
+            config.reach_probability + config.pause_probability
+        );
+    }
     let (sidecar, stats) = record_play(args.minutes, config, &args.out, |done, _| {
         bar.set_position(done)
     })
@@ -90,10 +114,10 @@ pub struct TrainArgs {
 
 /// Flags every training command shares.
 #[derive(Debug, Args)]
-struct TrainCommon {
+pub(crate) struct TrainCommon {
     /// Output folder: losses.csv, checkpoints/ and the final model (resumes a run found there).
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Optimiser steps (default: the configuration's).
     #[arg(long)]
     steps: Option<usize>,
@@ -110,7 +134,7 @@ struct TrainCommon {
 
 impl TrainCommon {
     /// The configuration file's values (or the defaults), with `--seed` and `--steps` applied.
-    fn config<T: serde::de::DeserializeOwned + Default>(
+    pub(crate) fn config<T: serde::de::DeserializeOwned + Default>(
         &self,
         set: impl FnOnce(&mut T, u64, Option<usize>),
     ) -> Result<T> {
@@ -123,7 +147,11 @@ impl TrainCommon {
     }
 
     /// Print a report as JSON or as `text`.
-    fn report<R: serde::Serialize>(&self, report: &R, text: impl FnOnce() -> String) -> Result<()> {
+    pub(crate) fn report<R: serde::Serialize>(
+        &self,
+        report: &R,
+        text: impl FnOnce() -> String,
+    ) -> Result<()> {
         if self.json {
             println!("{}", serde_json::to_string(report)?);
         } else {
@@ -154,6 +182,22 @@ enum TrainWhat {
         #[command(flatten)]
         common: TrainCommon,
     },
+    /// Train the task model p(x_{t+T} | x_t, x_g, z, T) on D_π rollouts.
+    TaskModel {
+        /// D_π rollout folder (from `belt rollouts`).
+        #[arg(long)]
+        data: PathBuf,
+        #[command(flatten)]
+        common: TrainCommon,
+    },
+    /// Train the action model p(x_{t+1} | x_t, a_t) on play and/or rollout folders.
+    ActionModel {
+        /// Data folders (play data or D_π rollouts), comma separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        data: Vec<PathBuf>,
+        #[command(flatten)]
+        common: TrainCommon,
+    },
 }
 
 /// Read a TOML configuration file, or the type's defaults.
@@ -172,6 +216,12 @@ fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&PathBuf>)
 /// Run `belt train`.
 pub fn train(args: &TrainArgs) -> Result<()> {
     match &args.what {
+        TrainWhat::TaskModel { data, common } => {
+            crate::dynamics::train(crate::dynamics::Which::Task(data), common)
+        }
+        TrainWhat::ActionModel { data, common } => {
+            crate::dynamics::train(crate::dynamics::Which::Action(data), common)
+        }
         TrainWhat::Tdc { data, common } => {
             let cfg: TdcConfig = common.config(|c: &mut TdcConfig, seed, steps| {
                 c.seed = seed;

@@ -7,7 +7,9 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod chains;
+mod dynamics;
 mod learn;
+mod plan;
 mod render;
 mod skills;
 
@@ -33,6 +35,20 @@ enum Command {
     Rollouts(learn::RolloutsArgs),
     /// Evaluate a temporal distance classifier.
     Tdc(learn::TdcArgs),
+    /// Check the learned task model.
+    TaskModel(dynamics::TaskModelArgs),
+    /// Check the learned action model.
+    ActionModel(dynamics::ActionModelArgs),
+    /// Draw BELT's goal samples from D_π (policy rollouts).
+    Goals(plan::GoalsArgs),
+    /// Plan a task chain with BELT (simulator, task model or action model edges).
+    Plan(plan::PlanArgs),
+    /// Execute a plan with the policy in the simulator, several times.
+    Execute(plan::ExecuteArgs),
+    /// Run the Chain-4 evaluation: BELT variants and baselines, one JSONL line per chain.
+    Eval(plan::EvalArgs),
+    /// Tables and the bias figure from `belt eval` results.
+    Report(plan::ReportArgs),
     /// Run and check the scripted skills (per task, or as chains).
     Skills(skills::SkillsArgs),
     /// Write PNG pictures of playground states (CPU rasteriser; no GPU needed).
@@ -67,5 +83,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::Policy(args) => learn::policy(&args),
         Command::Rollouts(args) => learn::rollouts(&args),
         Command::Tdc(args) => learn::tdc(&args),
+        Command::Goals(args) => plan::goals(&args),
+        Command::Plan(args) => plan::plan(&args),
+        Command::Execute(args) => plan::execute_cmd(&args),
+        Command::Eval(args) => plan::eval(&args),
+        Command::Report(args) => plan::report_cmd(&args),
+        Command::TaskModel(args) => dynamics::task_model(&args),
+        Command::ActionModel(args) => dynamics::action_model(&args),
     }
 }

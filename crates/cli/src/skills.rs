@@ -81,7 +81,7 @@ struct ChainRun<'a> {
 }
 
 /// Parse "a,b,c" into tasks; an unknown name lists the valid ones.
-fn parse_chain(spec: &str) -> Result<Vec<Task>> {
+pub(crate) fn parse_chain(spec: &str) -> Result<Vec<Task>> {
     let tasks = spec
         .split(',')
         .map(|n| n.trim().parse::<Task>())

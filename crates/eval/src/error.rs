@@ -31,6 +31,41 @@ pub enum EvalError {
         /// What is accepted.
         accepted: &'static str,
     },
+    /// A file or checkpoint written for another observation layout.
+    #[error("{what} was written for observation layout {found}, this build uses {expected}")]
+    Layout {
+        /// What was read.
+        what: String,
+        /// Its layout hash.
+        found: String,
+        /// The current layout hash.
+        expected: String,
+    },
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A file is not in the expected format.
+    #[error("{path} is not a valid file: {reason}")]
+    Format {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Bad planner settings.
+    #[error(transparent)]
+    Config(#[from] belt_core::ConfigError),
+    /// A propagator failed outside the planner (e.g. in a CEM rollout).
+    #[error("propagating an edge failed: {0}")]
+    Propagate(String),
+    /// The planner failed.
+    #[error(transparent)]
+    Plan(#[from] belt_core::PlanError),
 }
 
 /// Result alias.

@@ -43,15 +43,28 @@ pub enum ActionMode {
     Greedy,
 }
 
-/// The greedy action from raw head parameters `[logits | means | log_scales]`.
-fn greedy_action(params: &[f32], k: usize, low: &[f32], high: &[f32], out: &mut [f32]) {
+/// The greedy action from raw head parameters `[logits | means | log_scales]`: the most
+/// probable component's mean (one component for the whole action when `shared`, else one per
+/// entry).
+fn greedy_action(
+    params: &[f32],
+    k: usize,
+    shared: bool,
+    low: &[f32],
+    high: &[f32],
+    out: &mut [f32],
+) {
     let ak = out.len() * k;
-    for (j, o) in out.iter_mut().enumerate() {
-        let logits = &params[j * k..(j + 1) * k];
-        let c = (0..k)
+    let lw = if shared { k } else { ak };
+    let argmax = |logits: &[f32]| {
+        (0..logits.len())
             .max_by(|&a, &b| logits[a].total_cmp(&logits[b]))
-            .unwrap_or(0);
-        let mean = params[ak + j * k + c].clamp(-1.0, 1.0);
+            .unwrap_or(0)
+    };
+    let shared_c = shared.then(|| argmax(&params[..k]));
+    for (j, o) in out.iter_mut().enumerate() {
+        let c = shared_c.unwrap_or_else(|| argmax(&params[j * k..(j + 1) * k]));
+        let mean = params[lw + j * k + c].clamp(-1.0, 1.0);
         *o = low[j] + (mean + 1.0) * 0.5 * (high[j] - low[j]);
     }
 }
@@ -138,6 +151,7 @@ fn trial(
                     greedy_action(
                         &params,
                         c.dims.mixtures,
+                        c.dims.shared_mixture,
                         &c.action_low,
                         &c.action_high,
                         &mut action,

@@ -10,10 +10,13 @@
 //! - [`train`]: [`train_policy`] with checkpoints, resume, loss CSV and NaN stop.
 //! - [`policy`]: [`Policy`], the plain-`f32` inference path over the same safetensors.
 //! - [`tdc`]: the temporal distance classifier ([`train_tdc`], [`Tdc`], [`tdc_check`]).
+//! - [`dynamics`]: the task model and the action model ([`train_task_model`],
+//!   [`train_action_model`], [`TaskModel`], [`ActionModel`]).
 #![warn(missing_docs)]
 
 pub mod checkpoint;
 pub mod data;
+pub mod dynamics;
 pub mod error;
 pub mod model;
 pub mod policy;
@@ -26,6 +29,10 @@ pub use checkpoint::CheckpointConfig;
 pub use data::{
     LayoutInfo, PlayData, PlayMeta, PlaySidecar, PlayWriter, RolloutData, RolloutInfo,
     RolloutSidecar, RolloutWriter,
+};
+pub use dynamics::{
+    ActionModel, DynamicsCheckpointConfig, DynamicsConfig, DynamicsDims, DynamicsKind,
+    DynamicsScratch, DynamicsTrainReport, TaskModel, train_action_model, train_task_model,
 };
 pub use error::{LearnError, Result};
 pub use model::{Arch, ModelDims};

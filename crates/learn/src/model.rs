@@ -53,6 +53,11 @@ pub struct ModelDims {
     pub mixtures: usize,
     /// Quantisation bins of the MODL head over `[-1, 1]`.
     pub bins: usize,
+    /// One mixture component per action (shared by all its entries: a pause stays a pause,
+    /// a reach moves every axis coherently) instead of one per entry. Checkpoints without the
+    /// field have per-entry components.
+    #[serde(default)]
+    pub shared_mixture: bool,
     /// Channels of the plan-recognition convolutions.
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions.
@@ -62,9 +67,20 @@ pub struct ModelDims {
 }
 
 impl ModelDims {
-    /// Width of the decoder's output: `3 × action_dim × mixtures`.
+    /// Width of the decoder's output: `[logits | means | log_scales]`, the logits
+    /// `mixtures` wide when shared, `action_dim × mixtures` otherwise, means and log-scales
+    /// `action_dim × mixtures` each.
     pub fn head_dim(&self) -> usize {
-        3 * self.action_dim * self.mixtures
+        self.logit_dim() + 2 * self.action_dim * self.mixtures
+    }
+
+    /// Width of the head's logits block.
+    pub fn logit_dim(&self) -> usize {
+        if self.shared_mixture {
+            self.mixtures
+        } else {
+            self.action_dim * self.mixtures
+        }
     }
 
     /// Latent size actually used (0 for GCBC).
@@ -371,7 +387,13 @@ impl Model {
             _ => (Tensor::cat(&[&b.x, &b.g], 1)?, None),
         };
         let out = self.decoder.forward(&dec_in)?;
-        let nll = modl_nll(&out, &b.a, self.dims.mixtures, self.dims.bins)?;
+        let nll = modl_nll(
+            &out,
+            &b.a,
+            self.dims.mixtures,
+            self.dims.bins,
+            self.dims.shared_mixture,
+        )?;
         let total = match &kl {
             Some(kl) => (&nll + kl.affine(beta, 0.0)?)?,
             None => nll.clone(),
@@ -417,14 +439,22 @@ fn softplus(x: &Tensor) -> Result<Tensor> {
 
 /// Mean negative log-likelihood per action entry of a mixture of discretised logistics.
 ///
-/// `out`: `[N, 3 A K]` as `[logits | means | log_scales]`; `a`: `[N, A]` in `[-1, 1]`.
-pub(crate) fn modl_nll(out: &Tensor, a: &Tensor, k: usize, bins: usize) -> Result<Tensor> {
+/// `out`: `[N, L + 2 A K]` as `[logits | means | log_scales]`, the logits `L = K` wide when
+/// `shared` (one component per action: the entries' log-likelihoods add up inside each
+/// component) and `L = A K` otherwise (one mixture per entry); `a`: `[N, A]` in `[-1, 1]`.
+pub(crate) fn modl_nll(
+    out: &Tensor,
+    a: &Tensor,
+    k: usize,
+    bins: usize,
+    shared: bool,
+) -> Result<Tensor> {
     let (n, ad) = a.dims2()?;
     let ak = ad * k;
-    let logits = out.narrow(1, 0, ak)?.reshape((n, ad, k))?;
-    let means = out.narrow(1, ak, ak)?.reshape((n, ad, k))?;
+    let lw = if shared { k } else { ak };
+    let means = out.narrow(1, lw, ak)?.reshape((n, ad, k))?;
     let log_s = out
-        .narrow(1, 2 * ak, ak)?
+        .narrow(1, lw + ak, ak)?
         .reshape((n, ad, k))?
         .maximum(LOG_SCALE_MIN)?;
     let x = a
@@ -447,7 +477,52 @@ pub(crate) fn modl_nll(out: &Tensor, a: &Tensor, k: usize, bins: usize) -> Resul
         .where_cond(&cdf_delta.maximum(1e-12f32)?.log()?, &log_mid_fallback)?;
     let upper = x.gt(0.999f32)?.where_cond(&log_one_minus_cdf_min, &inner)?;
     let lp = x.lt(-0.999f32)?.where_cond(&log_cdf_plus, &upper)?;
-    let log_w = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
-    let ll = (lp + log_w)?.log_sum_exp(D::Minus1)?;
-    Ok(ll.mean_all()?.neg()?)
+    if shared {
+        let log_w = candle_nn::ops::log_softmax(&out.narrow(1, 0, k)?, D::Minus1)?;
+        let ll = (lp.sum(1)? + log_w)?.log_sum_exp(D::Minus1)?;
+        Ok(ll.mean_all()?.affine(-1.0 / ad as f64, 0.0)?)
+    } else {
+        let logits = out.narrow(1, 0, ak)?.reshape((n, ad, k))?;
+        let log_w = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
+        let ll = (lp + log_w)?.log_sum_exp(D::Minus1)?;
+        Ok(ll.mean_all()?.neg()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One component: the shared and per-entry heads are the same distribution.
+    #[test]
+    fn shared_and_per_entry_heads_agree_with_one_component() {
+        let dev = Device::Cpu;
+        let (n, a) = (4, 3);
+        let means: Vec<f32> = (0..n * a).map(|i| (i as f32 * 0.37).sin() * 0.8).collect();
+        let log_s: Vec<f32> = (0..n * a).map(|i| -2.0 - 0.1 * i as f32).collect();
+        let acts: Vec<f32> = (0..n * a).map(|i| (i as f32 * 0.71).cos() * 0.9).collect();
+        let row = |logits: usize| -> Vec<f32> {
+            (0..n)
+                .flat_map(|r| {
+                    let mut v = vec![0.3f32; logits];
+                    v.extend_from_slice(&means[r * a..(r + 1) * a]);
+                    v.extend_from_slice(&log_s[r * a..(r + 1) * a]);
+                    v
+                })
+                .collect()
+        };
+        let x = Tensor::from_vec(acts, (n, a), &dev).unwrap();
+        let shared = Tensor::from_vec(row(1), (n, 1 + 2 * a), &dev).unwrap();
+        let per = Tensor::from_vec(row(a), (n, 3 * a), &dev).unwrap();
+        let ls: f32 = modl_nll(&shared, &x, 1, 256, true)
+            .unwrap()
+            .to_scalar()
+            .unwrap();
+        let lp: f32 = modl_nll(&per, &x, 1, 256, false)
+            .unwrap()
+            .to_scalar()
+            .unwrap();
+        assert!((ls - lp).abs() < 1e-5, "{ls} vs {lp}");
+        assert!(ls.is_finite() && ls > -10.0);
+    }
 }

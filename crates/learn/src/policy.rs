@@ -15,6 +15,7 @@ use crate::data::LayoutInfo;
 use crate::error::{LearnError, Result};
 use crate::model::{Arch, LOG_SCALE_MIN, LOGVAR_MAX, LOGVAR_MIN};
 
+#[derive(Clone)]
 pub(crate) struct Layer {
     pub(crate) w: Vec<f32>,
     pub(crate) b: Vec<f32>,
@@ -54,6 +55,7 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
+#[derive(Clone)]
 pub(crate) struct PlainMlp {
     pub(crate) layers: Vec<Layer>,
 }
@@ -224,8 +226,19 @@ impl Policy {
 
     /// Draws a latent plan from the plan proposal p(z | state, goal); empty for GCBC.
     pub fn sample_z(&self, state: &[f32], goal: &[f32], rng: &mut impl Rng) -> Result<Vec<f32>> {
+        let noise: Vec<f32> = (0..self.latent_dim())
+            .map(|_| rng.sample(StandardNormal))
+            .collect();
+        self.z_from_noise(state, goal, &noise)
+    }
+
+    /// The latent plan `mu + sigma * noise` of the plan proposal p(z | state, goal) for a given
+    /// standard-normal `noise` (`latent_dim` entries): a planner can keep the noise as part of
+    /// a task and recompute the latent from whichever state the task starts in. Empty for GCBC.
+    pub fn z_from_noise(&self, state: &[f32], goal: &[f32], noise: &[f32]) -> Result<Vec<f32>> {
         self.check("state", state.len(), self.state_dim())?;
         self.check("goal", goal.len(), self.state_dim())?;
+        self.check("latent noise", noise.len(), self.latent_dim())?;
         let Some(prior) = &self.prior else {
             return Ok(Vec::new());
         };
@@ -236,10 +249,11 @@ impl Policy {
         let w = prior.width();
         let (mut a, mut b) = (vec![0f32; w], vec![0f32; w]);
         let out = prior.forward(&input, &mut a, &mut b);
-        Ok((0..z)
-            .map(|i| {
+        Ok(noise
+            .iter()
+            .enumerate()
+            .map(|(i, &e)| {
                 let lv = out[z + i].clamp(LOGVAR_MIN, LOGVAR_MAX);
-                let e: f32 = rng.sample(StandardNormal);
                 out[i] + (0.5 * lv).exp() * e
             })
             .collect())
@@ -282,6 +296,7 @@ impl Policy {
             d.action_dim,
             d.mixtures,
             d.bins,
+            d.shared_mixture,
             &self.config.action_low,
             &self.config.action_high,
             rng,
@@ -406,35 +421,41 @@ fn sample_modl(
     a: usize,
     k: usize,
     bins: usize,
+    shared: bool,
     low: &[f32],
     high: &[f32],
     rng: &mut impl Rng,
     out: &mut [f32],
 ) {
     let ak = a * k;
+    let lw = if shared { k } else { ak };
     let levels = (bins - 1) as f32;
+    let shared_c = shared.then(|| sample_component(&params[..k], rng));
     for j in 0..a {
-        let logits = &params[j * k..(j + 1) * k];
-        let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let total: f32 = logits.iter().map(|l| (l - max).exp()).sum();
-        let mut u = rng.random::<f32>() * total;
-        let mut c = k - 1;
-        for (i, l) in logits.iter().enumerate() {
-            let p = (l - max).exp();
-            if u < p {
-                c = i;
-                break;
-            }
-            u -= p;
-        }
-        let mean = params[ak + j * k + c];
-        let log_s = params[2 * ak + j * k + c].max(LOG_SCALE_MIN);
+        let c = shared_c.unwrap_or_else(|| sample_component(&params[j * k..(j + 1) * k], rng));
+        let mean = params[lw + j * k + c];
+        let log_s = params[lw + ak + j * k + c].max(LOG_SCALE_MIN);
         let v: f32 = rng.random_range(1e-5..1.0 - 1e-5);
         let x = (mean + log_s.exp() * (v.ln() - (1.0 - v).ln())).clamp(-1.0, 1.0);
         // Snap to the head's quantisation grid.
         let q = ((x + 1.0) * 0.5 * levels).round() / levels;
         out[j] = low[j] + q * (high[j] - low[j]);
     }
+}
+
+/// Draws a component index from unnormalised log-weights.
+fn sample_component(logits: &[f32], rng: &mut impl Rng) -> usize {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let total: f32 = logits.iter().map(|l| (l - max).exp()).sum();
+    let mut u = rng.random::<f32>() * total;
+    for (i, l) in logits.iter().enumerate() {
+        let p = (l - max).exp();
+        if u < p {
+            return i;
+        }
+        u -= p;
+    }
+    logits.len() - 1
 }
 
 #[cfg(test)]
@@ -515,5 +536,41 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// With a shared component, every entry of one action comes from the same component; per
+    /// entry, the entries mix components.
+    #[test]
+    fn a_shared_component_keeps_the_action_coherent() {
+        let (a, k) = (3, 2);
+        // Equal weights; component 0 at -0.9, component 1 at +0.9, tiny scales.
+        let mut shared = vec![0.0f32; k];
+        let mut per_entry = vec![0.0f32; a * k];
+        for _ in 0..a {
+            shared.extend_from_slice(&[-0.9, 0.9]);
+            per_entry.extend_from_slice(&[-0.9, 0.9]);
+        }
+        for head in [&mut shared, &mut per_entry] {
+            head.extend(std::iter::repeat_n(-6.0f32, a * k));
+        }
+        let (low, high) = (vec![-1.0f32; a], vec![1.0f32; a]);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let mut out = vec![0f32; a];
+        let mut mixed = 0;
+        for _ in 0..200 {
+            sample_modl(&shared, a, k, 256, true, &low, &high, &mut rng, &mut out);
+            assert!(
+                out.iter().all(|&v| v < 0.0) || out.iter().all(|&v| v > 0.0),
+                "{out:?}"
+            );
+            sample_modl(
+                &per_entry, a, k, 256, false, &low, &high, &mut rng, &mut out,
+            );
+            mixed += usize::from(!(out.iter().all(|&v| v < 0.0) || out.iter().all(|&v| v > 0.0)));
+        }
+        assert!(
+            mixed > 100,
+            "per-entry components should mix: {mixed} of 200"
+        );
     }
 }

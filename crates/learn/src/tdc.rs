@@ -819,6 +819,7 @@ fn check_resume(dir: &Path, old: &TdcCheckpointConfig, new: &TdcCheckpointConfig
 // ---------------------------------------------------------------------------------------
 
 /// A trained TDC for inference, with the per-node cache of [`TemporalDistance`].
+#[derive(Clone)]
 pub struct Tdc {
     config: TdcCheckpointConfig,
     dir: PathBuf,

@@ -42,6 +42,9 @@ pub struct TrainConfig {
     pub mixtures: usize,
     /// Quantisation bins of the action head.
     pub bins: usize,
+    /// One mixture component per action, shared by its entries (see
+    /// [`ModelDims::shared_mixture`]).
+    pub shared_mixture: bool,
     /// Channels of the plan-recognition convolutions (LMP).
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions (LMP).
@@ -95,6 +98,7 @@ impl Default for TrainConfig {
             latent_dim: 16,
             mixtures: 5,
             bins: 256,
+            shared_mixture: false,
             enc_channels: 128,
             enc_kernel: 5,
             enc_convs: 2,
@@ -135,6 +139,7 @@ impl TrainConfig {
             },
             mixtures: self.mixtures,
             bins: self.bins,
+            shared_mixture: self.shared_mixture,
             enc_channels: self.enc_channels,
             enc_kernel: self.enc_kernel,
             enc_convs: self.enc_convs,

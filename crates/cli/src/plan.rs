@@ -1,0 +1,458 @@
+//! `belt goals`, `belt plan`, `belt execute`, `belt eval`, `belt report`: BELT on the
+//! playground, its baselines and the Chain-4 evaluation.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use belt_core::{PlannerConfig, SelectorKind};
+use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
+use belt_eval::layout::layout_info;
+use belt_eval::planning::{
+    ChainProblem, GoalBank, ModelKind, Models, PlanOutput, PlanSettings, execute_traced, plan_chain,
+};
+use belt_eval::report::{Report, report};
+use belt_learn::{Policy, Tdc};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Where the learned pieces are (defaults: the committed models).
+#[derive(Debug, Args, Clone)]
+pub struct ModelArgs {
+    /// Policy folder (default: the GCBC policy, which reaches goals more often than the
+    /// default Play-LMP on the goal-reaching benchmark; see docs/policy.md).
+    #[arg(long, default_value = "models/policy-gcbc")]
+    policy: PathBuf,
+    /// Temporal distance classifier folder (TDC-cutoff selector).
+    #[arg(long, default_value = "models/tdc")]
+    tdc: PathBuf,
+    /// Goal samples (from `belt goals`).
+    #[arg(long, default_value = "models/goals.json")]
+    goals: PathBuf,
+    /// Task model folder (`--model task`, cem-task).
+    #[arg(long, default_value = "models/task-model")]
+    task_model: PathBuf,
+    /// Action model folder (`--model action`).
+    #[arg(long, default_value = "models/action-model")]
+    action_model: PathBuf,
+}
+
+impl ModelArgs {
+    fn load(&self, need_tdc: bool) -> Result<Models> {
+        let layout = layout_info();
+        let policy = Policy::load_for_layout(&self.policy, &layout)
+            .with_context(|| format!("loading the policy from {}", self.policy.display()))?;
+        let tdc = if need_tdc {
+            Some(Arc::new(
+                Tdc::load_for_layout(&self.tdc, &layout)
+                    .with_context(|| format!("loading the TDC from {}", self.tdc.display()))?,
+            ))
+        } else {
+            None
+        };
+        let goals = GoalBank::load(&self.goals).with_context(|| {
+            format!(
+                "loading the goal samples {} (make them with `belt goals`)",
+                self.goals.display()
+            )
+        })?;
+        let learned = belt_eval::edges::LearnedModels::load_available(
+            &self.task_model,
+            &self.action_model,
+            &layout,
+        )?;
+        Ok(Models {
+            policy: Arc::new(policy),
+            tdc,
+            goals: Arc::new(goals),
+            learned: Some(Arc::new(learned)),
+        })
+    }
+}
+
+/// Planner flags shared by `belt plan` and `belt eval`.
+#[derive(Debug, Args, Clone)]
+pub struct PlannerArgs {
+    /// Planner iterations (edge rollouts; CEM gets the same budget).
+    #[arg(long, default_value_t = 2500)]
+    samples: usize,
+    /// Edge durations in control steps, comma-separated.
+    #[arg(long, default_value = "32,64,96", value_delimiter = ',')]
+    durations: Vec<u32>,
+    /// TDC cutoff (control steps) of the default `tdc` selector.
+    #[arg(long, default_value_t = 64.0)]
+    d_cutoff: f64,
+}
+
+impl PlannerArgs {
+    fn config(&self) -> PlannerConfig {
+        PlannerConfig {
+            samples: self.samples,
+            durations: self.durations.clone(),
+            ..PlannerConfig::default()
+        }
+    }
+}
+
+/// Arguments of `belt goals`.
+#[derive(Debug, Args)]
+pub struct GoalsArgs {
+    /// D_π folder (from `belt rollouts`), or a play folder.
+    #[arg(long, default_value = "out/rollouts")]
+    data: PathBuf,
+    /// Number of goal samples.
+    #[arg(long, default_value_t = 2500)]
+    count: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output JSON file.
+    #[arg(long, default_value = "models/goals.json")]
+    out: PathBuf,
+}
+
+/// Run `belt goals`.
+pub fn goals(args: &GoalsArgs) -> Result<()> {
+    let bank = GoalBank::draw(&args.data, args.count, args.seed)
+        .with_context(|| format!("drawing goal samples from {}", args.data.display()))?;
+    bank.save(&args.out)?;
+    println!(
+        "{} goal samples from {} -> {}",
+        bank.goals.len(),
+        args.data.display(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// Arguments of `belt plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// The chain, task names separated by commas (see `belt chains --list`).
+    #[arg(long)]
+    chain: String,
+    /// Seed of the start: which admitting reset state, and its pose.
+    #[arg(long, default_value_t = 0)]
+    start: u64,
+    /// Propagator: sim (policy in MuJoCo), task (task model) or action (action model).
+    #[arg(long, default_value = "sim")]
+    model: String,
+    /// Node selector: tdc, l2 or uniform.
+    #[arg(long, default_value = "tdc")]
+    selector: String,
+    #[command(flatten)]
+    planner: PlannerArgs,
+    #[command(flatten)]
+    models: ModelArgs,
+    /// Seed of the plan.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the plan here (JSON).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Draw each planned node's (predicted) state into this folder (plan_node_K.png).
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Print a summary as one JSON object on the last line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Draws observations as scenes: the scene is reset to the pose each observation shows (a
+/// settled scene: buttons released, nothing moving), so model predictions can be drawn too.
+fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> Result<usize> {
+    use belt_playground::render::{Camera, render_png};
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut env = belt_playground::Playground::new()?;
+    let camera = Camera::default();
+    let mut n = 0;
+    for (k, obs) in states {
+        let o32: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
+        let Some(pose) = belt_eval::rollouts::pose_from_observation(&o32) else {
+            eprintln!("{prefix} {k}: the state is outside the scene's ranges; not drawn");
+            continue;
+        };
+        if env.reset_to_pose(&pose).is_err() {
+            eprintln!("{prefix} {k}: the scene cannot be set to this state; not drawn");
+            continue;
+        }
+        render_png(&env, &camera, &dir.join(format!("{prefix}_{k:05}.png")))?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+/// Run `belt plan`.
+pub fn plan(args: &PlanArgs) -> Result<()> {
+    let tasks = crate::skills::parse_chain(&args.chain)?;
+    let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff)?;
+    let model = ModelKind::parse(&args.model)?;
+    let models = args
+        .models
+        .load(matches!(selector, SelectorKind::Tdc { .. }))?;
+    let problem = ChainProblem::new(tasks, args.start)?;
+    let settings = PlanSettings {
+        model,
+        selector,
+        planner: args.planner.config(),
+        seed: args.seed,
+    };
+    let out = plan_chain(&problem, &models, &settings)?;
+    if let Some(path) = &args.out {
+        write_json(path, &out)?;
+    }
+    if let Some(dir) = &args.frames {
+        let states: Vec<(usize, Vec<f64>)> = out.states.iter().cloned().enumerate().collect();
+        let n = draw_observations(dir, "plan_node", &states)?;
+        eprintln!("{n} planned states drawn in {}", dir.display());
+    }
+    let summary = serde_json::json!({
+        "chain": problem.name(), "start": problem.start.to_string(), "solved": out.solved,
+        "tasks_done": out.tasks_done, "edges": out.edges.len(), "cost": out.cost,
+        "nodes": out.nodes, "seconds": out.seconds,
+    });
+    if args.json {
+        println!("{summary}");
+    } else {
+        println!(
+            "{} from {}: {} ({} of {} tasks, {} edges, cost {} steps, {} nodes, {:.2} s)",
+            problem.name(),
+            problem.start,
+            if out.solved { "solved" } else { "not solved" },
+            out.tasks_done,
+            problem.tasks.len(),
+            out.edges.len(),
+            out.cost,
+            out.nodes,
+            out.seconds
+        );
+    }
+    Ok(())
+}
+
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Arguments of `belt execute`.
+#[derive(Debug, Args)]
+pub struct ExecuteArgs {
+    /// A plan written by `belt plan --out`.
+    plan: PathBuf,
+    /// Executions of the plan.
+    #[arg(long, default_value_t = 9)]
+    replays: usize,
+    /// Seed of the executions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Policy folder (default: the GCBC policy, which reaches goals more often than the
+    /// default Play-LMP on the goal-reaching benchmark; see docs/policy.md).
+    #[arg(long, default_value = "models/policy-gcbc")]
+    policy: PathBuf,
+    /// Draw the first execution into this folder: every `--every` steps and each edge's end
+    /// (exec_STEP.png).
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Frame interval (control steps) of `--frames`.
+    #[arg(long, default_value_t = 30)]
+    every: usize,
+    /// Print `{"replays":N,"successes":K,"verdicts":[..]}` as the last line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run `belt execute`.
+pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&args.plan)
+        .with_context(|| format!("reading the plan {}", args.plan.display()))?;
+    let plan: PlanOutput = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not a plan written by `belt plan --out`",
+            args.plan.display()
+        )
+    })?;
+    if args.replays == 0 {
+        bail!("--replays 0 runs nothing; give at least 1");
+    }
+    if args.every == 0 {
+        bail!("--every 0 is not a frame interval; give at least 1");
+    }
+    let policy = Policy::load_for_layout(&args.policy, &layout_info())?;
+    let traced = execute_traced(&plan.problem, &policy, &plan.edges, args.replays, args.seed)?;
+    if let (Some(dir), Some((_, traj))) = (&args.frames, traced.first()) {
+        let mut ends = Vec::new();
+        let mut t = 0usize;
+        for e in &plan.edges {
+            t += e.steps as usize;
+            ends.push(t);
+        }
+        let states: Vec<(usize, Vec<f64>)> = traj
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % args.every == 0 || ends.contains(i) || *i + 1 == traj.len())
+            .map(|(i, o)| (i, o.to_vec()))
+            .collect();
+        let n = draw_observations(dir, "exec", &states)?;
+        eprintln!("{n} frames of the first execution in {}", dir.display());
+    }
+    let verdicts: Vec<bool> = traced.iter().map(|(ok, _)| *ok).collect();
+    let ok = verdicts.iter().filter(|&&v| v).count();
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"chain": plan.problem.name(), "planned_solved": plan.solved,
+                "replays": verdicts.len(), "successes": ok, "verdicts": verdicts})
+        );
+    } else {
+        println!(
+            "{}: {ok} of {} executions succeeded (plan {})",
+            plan.problem.name(),
+            verdicts.len(),
+            if plan.solved { "solved" } else { "unsolved" }
+        );
+    }
+    Ok(())
+}
+
+/// Arguments of `belt eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
+    /// `:tdc<d>`, `:l2`, `:uniform`), cem-sim, cem-task, lmp, chain-lmp.
+    #[arg(
+        long,
+        default_value = "belt-task,belt-sim,cem-sim,cem-task,lmp,chain-lmp"
+    )]
+    methods: String,
+    /// How many Chain-4 chains (drawn by --seed), or `all`.
+    #[arg(long, default_value = "100")]
+    chains: String,
+    /// Executions per plan.
+    #[arg(long, default_value_t = 9)]
+    replays: usize,
+    /// Seed (chain draw, starts, plans, executions).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// CEM refit iterations.
+    #[arg(long, default_value_t = 5)]
+    cem_iterations: usize,
+    #[command(flatten)]
+    planner: PlannerArgs,
+    #[command(flatten)]
+    models: ModelArgs,
+    /// Only the chains at positions p with p % n == k.
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    /// Results file (JSONL; a rerun skips what is already there).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Run `belt eval`.
+pub fn eval(args: &EvalArgs) -> Result<()> {
+    let methods = args
+        .methods
+        .split(',')
+        .map(|m| Method::parse(m.trim(), args.planner.d_cutoff))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let count = match args.chains.as_str() {
+        "all" => None,
+        n => Some(
+            n.parse::<usize>()
+                .with_context(|| format!("--chains {n}: give a number of chains or `all`"))?,
+        ),
+    };
+    let shard = parse_shard(&args.shard)?;
+    if args.replays == 0 {
+        bail!("--replays 0 runs nothing; give at least 1");
+    }
+    let need_tdc = methods.iter().any(|m| {
+        matches!(
+            m,
+            Method::Belt {
+                selector: SelectorKind::Tdc { .. },
+                ..
+            }
+        )
+    });
+    let models = args.models.load(need_tdc)?;
+    let chains = select_chains(count, args.seed);
+    let cfg = EvalConfig {
+        planner: args.planner.config(),
+        replays: args.replays,
+        seed: args.seed,
+        cem_iterations: args.cem_iterations,
+        ..EvalConfig::default()
+    };
+    let total = methods.len()
+        * chains
+            .iter()
+            .enumerate()
+            .filter(|(p, _)| p % shard.1 == shard.0)
+            .count();
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("eval [{bar:40}] {pos}/{len} ({elapsed}<{eta}) {msg}")?
+            .progress_chars("=> "),
+    );
+    let summary = run_eval(&methods, &chains, shard, &models, &cfg, &args.out, &|r| {
+        bar.inc(1);
+        bar.set_message(format!("{} {}", r.method, r.chain));
+    })?;
+    bar.finish_and_clear();
+    println!(
+        "{} (method, chain) pairs run, {} already in {}",
+        summary.ran,
+        summary.skipped,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let bad = || anyhow::anyhow!("--shard {s}: give k/n with 0 <= k < n, e.g. 0/4");
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) = (k.parse().map_err(|_| bad())?, n.parse().map_err(|_| bad())?);
+    if n == 0 || k >= n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// Arguments of `belt report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Result files from `belt eval` (shards are merged).
+    #[arg(required = true)]
+    results: Vec<PathBuf>,
+    /// Output folder: report.md, report.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the report JSON as the last line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run `belt report`.
+pub fn report_cmd(args: &ReportArgs) -> Result<()> {
+    let records = read_records(&args.results)?;
+    if records.is_empty() {
+        bail!("no records in the result files; run `belt eval` first");
+    }
+    let rep: Report = report(&records);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let md = rep.markdown();
+    std::fs::write(args.out.join("report.md"), &md)?;
+    write_json(&args.out.join("report.json"), &rep)?;
+    belt_eval::report::bias_figure(&rep, &args.out.join("bias.svg"))?;
+    print!("{md}");
+    if args.json {
+        println!("{}", serde_json::to_string(&rep)?);
+    }
+    Ok(())
+}

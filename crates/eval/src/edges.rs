@@ -1,0 +1,164 @@
+//! Edges from the learned models (paper §3.3): the task model jumps to an edge's end state in
+//! one call; the action model is rolled out step by step under the policy's actions.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use belt_core::{BoxError, Edge, PlanRng, Propagator};
+use belt_learn::dynamics::{ActionModel, DynamicsScratch, TaskModel};
+use belt_learn::{LayoutInfo, Policy, Scratch};
+use belt_playground::layout::OBS_DIM;
+
+use crate::planning::{LearnedEdges, ModelKind, PgState, PgTask};
+use crate::{EvalError, Result};
+
+/// Task-model edges: one prediction of the state `steps` steps later (end state only).
+pub struct TaskModelPropagator {
+    model: TaskModel,
+    policy: Arc<Policy>,
+    scratch: DynamicsScratch,
+    out: Vec<f32>,
+}
+
+impl TaskModelPropagator {
+    /// Edges of `policy`'s tasks predicted by `model`.
+    pub fn new(model: TaskModel, policy: Arc<Policy>) -> Self {
+        Self {
+            model,
+            policy,
+            scratch: DynamicsScratch::default(),
+            out: vec![0.0; OBS_DIM],
+        }
+    }
+}
+
+impl Propagator<PgState, PgTask> for TaskModelPropagator {
+    fn propagate(
+        &mut self,
+        from: &PgState,
+        task: &PgTask,
+        steps: u32,
+        _rng: &mut PlanRng,
+    ) -> std::result::Result<Edge<PgState>, BoxError> {
+        let z = self
+            .policy
+            .z_from_noise(&from.obs32, &task.goal, &task.noise)?;
+        self.model.predict_with(
+            &from.obs32,
+            &task.goal,
+            &z,
+            steps,
+            &mut self.scratch,
+            &mut self.out,
+        )?;
+        Ok(Edge::end_only(PgState::from_f32(&self.out)?))
+    }
+}
+
+/// Action-model edges: the policy acts on the model's predicted states, one step at a time
+/// (full trajectories; the paper found these drift).
+pub struct ActionModelPropagator {
+    model: ActionModel,
+    policy: Arc<Policy>,
+    scratch: DynamicsScratch,
+    policy_scratch: Scratch,
+}
+
+impl ActionModelPropagator {
+    /// Edges of `policy`'s actions predicted by `model`.
+    pub fn new(model: ActionModel, policy: Arc<Policy>) -> Self {
+        Self {
+            model,
+            policy,
+            scratch: DynamicsScratch::default(),
+            policy_scratch: Scratch::default(),
+        }
+    }
+}
+
+impl Propagator<PgState, PgTask> for ActionModelPropagator {
+    fn propagate(
+        &mut self,
+        from: &PgState,
+        task: &PgTask,
+        steps: u32,
+        rng: &mut PlanRng,
+    ) -> std::result::Result<Edge<PgState>, BoxError> {
+        let z = self
+            .policy
+            .z_from_noise(&from.obs32, &task.goal, &task.noise)?;
+        let mut x = from.obs32.to_vec();
+        let mut next = vec![0f32; OBS_DIM];
+        let mut action = vec![0f32; self.policy.action_dim()];
+        let mut states = Vec::with_capacity(steps as usize);
+        for _ in 0..steps {
+            self.policy.act_into(
+                &x,
+                &task.goal,
+                &z,
+                rng,
+                &mut self.policy_scratch,
+                &mut action,
+            )?;
+            self.model
+                .predict_with(&x, &action, &mut self.scratch, &mut next)?;
+            states.push(PgState::from_f32(&next)?);
+            std::mem::swap(&mut x, &mut next);
+        }
+        Ok(Edge::trajectory(states))
+    }
+}
+
+/// The learned models found on disk.
+#[derive(Clone, Default)]
+pub struct LearnedModels {
+    /// The task model, if its folder exists.
+    pub task: Option<TaskModel>,
+    /// The action model, if its folder exists.
+    pub action: Option<ActionModel>,
+}
+
+impl LearnedModels {
+    /// Loads each model whose folder exists (a folder that exists but does not load is an
+    /// error; a missing one is reported when a method needs it).
+    pub fn load_available(task_dir: &Path, action_dir: &Path, layout: &LayoutInfo) -> Result<Self> {
+        let task = task_dir
+            .is_dir()
+            .then(|| TaskModel::load_for_layout(task_dir, layout))
+            .transpose()?;
+        let action = action_dir
+            .is_dir()
+            .then(|| ActionModel::load_for_layout(action_dir, layout))
+            .transpose()?;
+        Ok(Self { task, action })
+    }
+}
+
+impl LearnedEdges for LearnedModels {
+    fn propagator(
+        &self,
+        kind: ModelKind,
+        policy: Arc<Policy>,
+    ) -> Result<Box<dyn Propagator<PgState, PgTask>>> {
+        let missing = |what: &'static str| EvalError::Parameter {
+            name: "model",
+            value: what.into(),
+            accepted: "a model whose folder exists (see `make models` and --task-model / --action-model)",
+        };
+        match kind {
+            ModelKind::Task => {
+                let m = self.task.clone().ok_or_else(|| missing("task"))?;
+                Ok(Box::new(TaskModelPropagator::new(m, policy)))
+            }
+            ModelKind::Action => {
+                let m = self.action.clone().ok_or_else(|| missing("action"))?;
+                Ok(Box::new(ActionModelPropagator::new(m, policy)))
+            }
+            ModelKind::Sim => Err(EvalError::Parameter {
+                name: "model",
+                value: "sim".into(),
+                accepted: "task or action (the simulator is not a learned model)",
+            }),
+        }
+    }
+}

@@ -1,0 +1,429 @@
+//! The Chain-4 evaluation (paper Table 1, Table 2 and the bias figure; DESIGN §6).
+//!
+//! Every (method, chain) pair gives one [`EvalRecord`], appended to a JSONL file and flushed
+//! as soon as it is done, so a killed run loses at most the pairs in flight: [`run_eval`] reads
+//! the file first, drops a partly written last line, and skips every pair already recorded.
+//! `shard = (k, n)` keeps the chains at positions `p` with `p % n == k`, for job arrays;
+//! shards write separate files and [`read_records`] merges any number of them.
+
+use std::collections::BTreeSet;
+use std::fs::OpenOptions;
+use std::io::Write;
+use std::path::Path;
+use std::sync::Mutex;
+
+use belt_core::{PlannerConfig, SelectorKind};
+use belt_playground::symbolic;
+use belt_playground::task::Task;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::baselines::{CemConfig, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
+use crate::planning::{
+    ChainProblem, ModelKind, Models, PlanSettings, SimPropagator, execute, plan_chain,
+};
+use crate::{EvalError, Result};
+
+/// A method of the evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Method {
+    /// BELT with a propagator and a selector.
+    Belt {
+        /// Propagator.
+        model: ModelKind,
+        /// Node selector.
+        selector: SelectorKind,
+    },
+    /// CEM in task space with a propagator.
+    Cem {
+        /// Propagator.
+        model: ModelKind,
+    },
+    /// LMP given one goal state satisfying the chain.
+    Lmp,
+    /// The Chain-LMP oracle.
+    ChainLmp,
+}
+
+impl Method {
+    /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
+    /// `:uniform`; default `:tdc<default_cutoff>`), `cem-sim`, `cem-task`, `lmp`, `chain-lmp`.
+    pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
+        let bad = || EvalError::Parameter {
+            name: "method",
+            value: s.to_string(),
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform], cem-sim, cem-task, \
+                       lmp, chain-lmp",
+        };
+        let (head, sel) = match s.split_once(':') {
+            Some((h, sel)) => (h, Some(sel)),
+            None => (s, None),
+        };
+        let selector = match sel {
+            None => SelectorKind::Tdc {
+                d_cutoff: default_cutoff,
+            },
+            Some("l2") => SelectorKind::L2,
+            Some("uniform") => SelectorKind::Uniform,
+            Some(t) => {
+                let d: f64 = t
+                    .strip_prefix("tdc")
+                    .and_then(|d| d.parse().ok())
+                    .ok_or_else(bad)?;
+                SelectorKind::Tdc { d_cutoff: d }
+            }
+        };
+        match head {
+            "lmp" if sel.is_none() => Ok(Self::Lmp),
+            "chain-lmp" if sel.is_none() => Ok(Self::ChainLmp),
+            _ => {
+                if let Some(m) = head.strip_prefix("belt-") {
+                    Ok(Self::Belt {
+                        model: ModelKind::parse(m).map_err(|_| bad())?,
+                        selector,
+                    })
+                } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
+                    Ok(Self::Cem {
+                        model: ModelKind::parse(m).map_err(|_| bad())?,
+                    })
+                } else {
+                    Err(bad())
+                }
+            }
+        }
+    }
+
+    /// The canonical name (what [`Method::parse`] reads, selector spelled out for BELT).
+    pub fn name(&self) -> String {
+        match self {
+            Self::Belt { model, selector } => {
+                let sel = match selector {
+                    SelectorKind::Tdc { d_cutoff } => format!("tdc{d_cutoff}"),
+                    SelectorKind::L2 => "l2".into(),
+                    SelectorKind::Uniform => "uniform".into(),
+                };
+                format!("belt-{}:{sel}", model.name())
+            }
+            Self::Cem { model } => format!("cem-{}", model.name()),
+            Self::Lmp => "lmp".into(),
+            Self::ChainLmp => "chain-lmp".into(),
+        }
+    }
+}
+
+/// Settings shared by every method of one evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalConfig {
+    /// Planner settings of BELT (samples = the edge budget of CEM too).
+    pub planner: PlannerConfig,
+    /// Executions of each plan.
+    pub replays: usize,
+    /// Seed; chain `i`'s start and plan use seeds derived from it and `i`.
+    pub seed: u64,
+    /// CEM refit iterations.
+    pub cem_iterations: usize,
+    /// The goal-conditioned baselines' control loop.
+    pub goal_run: GoalRunConfig,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            planner: PlannerConfig::default(),
+            replays: 9,
+            seed: 1,
+            cem_iterations: 5,
+            goal_run: GoalRunConfig::default(),
+        }
+    }
+}
+
+/// One (method, chain) result: one JSONL line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalRecord {
+    /// Method name ([`Method::name`]).
+    pub method: String,
+    /// Index of the chain in `symbolic::chains(4)` order.
+    pub chain_index: usize,
+    /// The chain's task names, comma-separated.
+    pub chain: String,
+    /// The symbolic start.
+    pub start: String,
+    /// Whether the method applies to the chain (LMP needs a single goal state; the oracle a
+    /// scripted execution).
+    pub applicable: bool,
+    /// For planners: whether the plan was found (the detector accepts the planned path).
+    pub solution_found: Option<bool>,
+    /// For planners: chain tasks the planned path completes.
+    pub tasks_done: Option<usize>,
+    /// Executions run.
+    pub replays: usize,
+    /// Executions the chain detector accepted.
+    pub successes: usize,
+    /// Planning wall time (s), planners only.
+    pub plan_seconds: Option<f64>,
+    /// Planned cost (control steps), planners only.
+    pub cost: Option<u64>,
+    /// Tree nodes (BELT) or edge rollouts (CEM).
+    pub search_size: Option<usize>,
+}
+
+impl EvalRecord {
+    /// Whether at least one execution succeeded.
+    pub fn feasible(&self) -> bool {
+        self.successes > 0
+    }
+
+    /// Fraction of executions that succeeded (0 when none ran).
+    pub fn success_rate(&self) -> f64 {
+        if self.replays == 0 {
+            0.0
+        } else {
+            self.successes as f64 / self.replays as f64
+        }
+    }
+}
+
+/// The chains of an evaluation: `count` of Chain-4 drawn without replacement by `seed`
+/// (`None`: all of them, in order), as `(index in chains(4), tasks)`.
+pub fn select_chains(count: Option<usize>, seed: u64) -> Vec<(usize, Vec<Task>)> {
+    let all = symbolic::chains(4);
+    let mut idx: Vec<usize> = (0..all.len()).collect();
+    if let Some(n) = count {
+        idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+        idx.truncate(n);
+    }
+    idx.into_iter().map(|i| (i, all[i].tasks.clone())).collect()
+}
+
+fn chain_seed(seed: u64, chain_index: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(chain_index as u64)
+}
+
+/// Runs one method on one chain.
+pub fn run_one(
+    method: &Method,
+    chain_index: usize,
+    tasks: &[Task],
+    models: &Models,
+    cfg: &EvalConfig,
+) -> Result<EvalRecord> {
+    let seed = chain_seed(cfg.seed, chain_index);
+    let problem = ChainProblem::new(tasks.to_vec(), seed)?;
+    let mut rec = EvalRecord {
+        method: method.name(),
+        chain_index,
+        chain: problem.name(),
+        start: problem.start.to_string(),
+        applicable: true,
+        solution_found: None,
+        tasks_done: None,
+        replays: 0,
+        successes: 0,
+        plan_seconds: None,
+        cost: None,
+        search_size: None,
+    };
+    let policy = &models.policy;
+    match *method {
+        Method::Belt { model, selector } => {
+            let settings = PlanSettings {
+                model,
+                selector,
+                planner: cfg.planner.clone(),
+                seed,
+            };
+            let plan = plan_chain(&problem, models, &settings)?;
+            rec.solution_found = Some(plan.solved);
+            rec.tasks_done = Some(plan.tasks_done);
+            rec.plan_seconds = Some(plan.seconds);
+            rec.cost = Some(plan.cost);
+            rec.search_size = Some(plan.nodes);
+            if plan.solved {
+                let v = execute(&problem, policy, &plan.edges, cfg.replays, seed)?;
+                rec.replays = v.len();
+                rec.successes = v.iter().filter(|&&b| b).count();
+            }
+        }
+        Method::Cem { model } => {
+            let t0 = std::time::Instant::now();
+            let mut prop = match model {
+                ModelKind::Sim => Box::new(SimPropagator::new(policy.clone())?) as Box<_>,
+                kind => models
+                    .learned
+                    .as_ref()
+                    .ok_or(EvalError::Parameter {
+                        name: "method",
+                        value: method.name(),
+                        accepted: "cem-sim, or cem-task with the task model loaded",
+                    })?
+                    .propagator(kind, policy.clone())?,
+            };
+            let ccfg =
+                CemConfig::with_budget(cfg.planner.samples, tasks.len(), cfg.cem_iterations, seed);
+            let out = cem(&problem, policy, &models.goals, prop.as_mut(), &ccfg)?;
+            rec.plan_seconds = Some(t0.elapsed().as_secs_f64());
+            rec.solution_found = Some(out.solved);
+            rec.tasks_done = Some(out.tasks_done);
+            rec.cost = Some(out.cost);
+            rec.search_size = Some(out.edges_rolled);
+            if out.solved {
+                let v = execute(&problem, policy, &out.edges, cfg.replays, seed)?;
+                rec.replays = v.len();
+                rec.successes = v.iter().filter(|&&b| b).count();
+            }
+        }
+        Method::Lmp | Method::ChainLmp => {
+            let out = if *method == Method::Lmp {
+                single_goal_lmp(&problem, policy, &cfg.goal_run, cfg.replays, seed)?
+            } else {
+                chain_lmp(&problem, policy, &cfg.goal_run, cfg.replays, seed)?
+            };
+            rec.applicable = out.applicable;
+            rec.replays = out.replays.len();
+            rec.successes = out.replays.iter().filter(|&&b| b).count();
+        }
+    }
+    Ok(rec)
+}
+
+/// Reads the records of one or more JSONL files (shards merge by concatenation). A partly
+/// written last line (a killed run) is ignored; any other malformed line is an error.
+pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
+    let mut out = Vec::new();
+    for p in paths {
+        let p = p.as_ref();
+        let text = std::fs::read_to_string(p).map_err(|source| EvalError::Io {
+            path: p.to_path_buf(),
+            source,
+        })?;
+        let complete = text.ends_with('\n');
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            match serde_json::from_str::<EvalRecord>(line) {
+                Ok(r) => out.push(r),
+                Err(_) if i + 1 == lines.len() && !complete => {}
+                Err(e) => {
+                    return Err(EvalError::Format {
+                        path: p.to_path_buf(),
+                        reason: format!("line {}: {e}", i + 1),
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Cuts a partly written last line off `path` (left by a killed run) so appends start clean.
+fn trim_partial_line(path: &Path) -> Result<()> {
+    let io = |source| EvalError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let bytes = std::fs::read(path).map_err(io)?;
+    if bytes.is_empty() || bytes.ends_with(b"\n") {
+        return Ok(());
+    }
+    let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let f = OpenOptions::new().write(true).open(path).map_err(io)?;
+    f.set_len(keep as u64).map_err(io)
+}
+
+/// What [`run_eval`] did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// Pairs already in the file and skipped.
+    pub skipped: usize,
+    /// Pairs run now.
+    pub ran: usize,
+}
+
+/// Runs every (method, chain) pair of the shard not yet in `out`, in parallel, appending one
+/// flushed line per pair; `on_done` is called after each line is written.
+pub fn run_eval(
+    methods: &[Method],
+    chains: &[(usize, Vec<Task>)],
+    shard: (usize, usize),
+    models: &Models,
+    cfg: &EvalConfig,
+    out: &Path,
+    on_done: &(dyn Fn(&EvalRecord) + Sync),
+) -> Result<EvalSummary> {
+    let (k, n) = shard;
+    if n == 0 || k >= n {
+        return Err(EvalError::Parameter {
+            name: "shard",
+            value: format!("{k}/{n}"),
+            accepted: "k/n with 0 <= k < n",
+        });
+    }
+    let done: BTreeSet<(String, usize)> = if out.exists() {
+        trim_partial_line(out)?;
+        read_records(&[out])?
+            .into_iter()
+            .map(|r| (r.method, r.chain_index))
+            .collect()
+    } else {
+        BTreeSet::new()
+    };
+    let mut jobs = Vec::new();
+    let mut skipped = 0;
+    for m in methods {
+        for (pos, (index, tasks)) in chains.iter().enumerate() {
+            if pos % n != k {
+                continue;
+            }
+            if done.contains(&(m.name(), *index)) {
+                skipped += 1;
+            } else {
+                jobs.push((*m, *index, tasks.clone()));
+            }
+        }
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let file = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(out)
+        .map_err(|source| EvalError::Io {
+            path: out.to_path_buf(),
+            source,
+        })?;
+    let writer = Mutex::new(file);
+    let ran = jobs.len();
+    jobs.par_iter()
+        .try_for_each(|(m, index, tasks)| -> Result<()> {
+            let rec = run_one(m, *index, tasks, models, cfg)?;
+            let mut line = serde_json::to_string(&rec).map_err(|e| EvalError::Format {
+                path: out.to_path_buf(),
+                reason: e.to_string(),
+            })?;
+            line.push('\n');
+            {
+                let mut f = writer.lock().unwrap_or_else(|p| p.into_inner());
+                f.write_all(line.as_bytes())
+                    .and_then(|()| f.flush())
+                    .map_err(|source| EvalError::Io {
+                        path: out.to_path_buf(),
+                        source,
+                    })?;
+            }
+            on_done(&rec);
+            Ok(())
+        })?;
+    Ok(EvalSummary { skipped, ran })
+}

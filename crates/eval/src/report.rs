@@ -1,0 +1,440 @@
+//! Tables and the bias figure from evaluation records (paper Table 1, Table 2, appendix
+//! "Biasing the Search").
+//!
+//! Rates are over the chains a method applies to. *Solution found*: the planner's detector
+//! accepts its planned path. *Success rate*: executions the chain detector accepts, over all
+//! executions, a chain without a plan counting as failed executions. *Feasible*: chains with
+//! at least one accepted execution.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use belt_playground::task::{Task, TaskFamily};
+use serde::{Deserialize, Serialize};
+
+use crate::evaluate::EvalRecord;
+use crate::{EvalError, Result};
+
+/// One method's row of Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MethodRow {
+    /// Method name.
+    pub method: String,
+    /// Chains evaluated.
+    pub chains: usize,
+    /// Chains the method applies to.
+    pub applicable: usize,
+    /// Fraction of applicable chains with a plan found (planners only).
+    pub solution_found: Option<f64>,
+    /// Fraction of executions accepted, chains without a plan counting as failures.
+    pub success_rate: f64,
+    /// Fraction of applicable chains with at least one accepted execution.
+    pub feasible: f64,
+    /// Mean planning time (s), planners only.
+    pub plan_seconds: Option<f64>,
+    /// Mean cost of found plans (control steps), planners only.
+    pub mean_cost: Option<f64>,
+}
+
+/// Rates of one method on a subset of chains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rates {
+    /// Chains in the subset.
+    pub chains: usize,
+    /// Solution found.
+    pub solution_found: f64,
+    /// Success rate.
+    pub success_rate: f64,
+    /// Feasible.
+    pub feasible: f64,
+}
+
+/// One row of Table 2: chains containing a task of one family.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FamilyRow {
+    /// Task family.
+    pub family: String,
+    /// BELT with the simulator.
+    pub sim: Option<Rates>,
+    /// BELT with the task model.
+    pub task: Option<Rates>,
+    /// Task-model success rate over simulator success rate.
+    pub success_ratio: Option<f64>,
+}
+
+/// One point of the bias figure.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BiasPoint {
+    /// Propagator ("sim", "task", "action").
+    pub model: String,
+    /// Selector ("tdc", "l2", "uniform").
+    pub selector: String,
+    /// TDC cutoff (tdc only).
+    pub d_cutoff: Option<f64>,
+    /// Chains.
+    pub chains: usize,
+    /// Fraction solved.
+    pub solve_rate: f64,
+    /// Mean cost of the solved chains.
+    pub mean_cost: Option<f64>,
+}
+
+/// Everything `belt report` writes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// Table 1, one row per method.
+    pub table1: Vec<MethodRow>,
+    /// The BELT methods Table 2 compares (simulator, task model).
+    pub table2_methods: (Option<String>, Option<String>),
+    /// Table 2, one row per task family.
+    pub table2: Vec<FamilyRow>,
+    /// The bias figure's points.
+    pub bias: Vec<BiasPoint>,
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> Option<f64> {
+    let (s, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| s / n as f64)
+}
+
+fn rates(recs: &[&EvalRecord], replays: usize) -> Rates {
+    let n = recs.len().max(1) as f64;
+    let found = recs
+        .iter()
+        .filter(|r| r.solution_found.unwrap_or(r.replays > 0))
+        .count();
+    let succ: usize = recs.iter().map(|r| r.successes).sum();
+    let denom = (recs.len() * replays.max(1)).max(1) as f64;
+    Rates {
+        chains: recs.len(),
+        solution_found: found as f64 / n,
+        success_rate: succ as f64 / denom,
+        feasible: recs.iter().filter(|r| r.feasible()).count() as f64 / n,
+    }
+}
+
+/// The number of executions per plan in `recs` (the largest seen).
+fn replays_of(recs: &[&EvalRecord]) -> usize {
+    recs.iter().map(|r| r.replays).max().unwrap_or(0).max(1)
+}
+
+/// Builds the tables and the bias figure's points.
+pub fn report(records: &[EvalRecord]) -> Report {
+    // Last record wins for a repeated (method, chain) (merged shards may overlap).
+    let mut by: BTreeMap<String, BTreeMap<usize, &EvalRecord>> = BTreeMap::new();
+    for r in records {
+        by.entry(r.method.clone())
+            .or_default()
+            .insert(r.chain_index, r);
+    }
+    let mut table1 = Vec::new();
+    for (method, chains) in &by {
+        let all: Vec<&EvalRecord> = chains.values().copied().collect();
+        let app: Vec<&EvalRecord> = all.iter().copied().filter(|r| r.applicable).collect();
+        let reps = replays_of(&app);
+        let r = rates(&app, reps);
+        let planner = app.iter().any(|r| r.solution_found.is_some());
+        table1.push(MethodRow {
+            method: method.clone(),
+            chains: all.len(),
+            applicable: app.len(),
+            solution_found: planner.then_some(r.solution_found),
+            success_rate: r.success_rate,
+            feasible: r.feasible,
+            plan_seconds: mean(app.iter().filter_map(|r| r.plan_seconds)),
+            mean_cost: mean(
+                app.iter()
+                    .filter(|r| r.solution_found == Some(true))
+                    .filter_map(|r| r.cost.map(|c| c as f64)),
+            ),
+        });
+    }
+    let pick = |prefix: &str| -> Option<String> {
+        let default = format!("{prefix}:tdc64");
+        if by.contains_key(&default) {
+            return Some(default);
+        }
+        by.keys()
+            .find(|k| k.starts_with(&format!("{prefix}:tdc")))
+            .cloned()
+    };
+    let (sim_m, task_m) = (pick("belt-sim"), pick("belt-task"));
+    let family_rates = |m: &Option<String>, fam: TaskFamily| -> Option<Rates> {
+        let chains = by.get(m.as_ref()?)?;
+        let recs: Vec<&EvalRecord> = chains
+            .values()
+            .copied()
+            .filter(|r| {
+                r.chain
+                    .split(',')
+                    .filter_map(|n| n.parse::<Task>().ok())
+                    .any(|t| t.family() == fam)
+            })
+            .collect();
+        (!recs.is_empty()).then(|| rates(&recs, replays_of(&recs)))
+    };
+    let table2 = TaskFamily::ALL
+        .iter()
+        .map(|&fam| {
+            let sim = family_rates(&sim_m, fam);
+            let task = family_rates(&task_m, fam);
+            let success_ratio = match (&sim, &task) {
+                (Some(s), Some(t)) if s.success_rate > 0.0 => Some(t.success_rate / s.success_rate),
+                _ => None,
+            };
+            FamilyRow {
+                family: fam.to_string(),
+                sim,
+                task,
+                success_ratio,
+            }
+        })
+        .collect();
+    let mut bias = Vec::new();
+    for (method, chains) in &by {
+        let Some(rest) = method.strip_prefix("belt-") else {
+            continue;
+        };
+        let Some((model, sel)) = rest.split_once(':') else {
+            continue;
+        };
+        let (selector, d_cutoff) = match sel.strip_prefix("tdc") {
+            Some(d) => ("tdc".to_string(), d.parse().ok()),
+            None => (sel.to_string(), None),
+        };
+        let recs: Vec<&EvalRecord> = chains.values().copied().collect();
+        let solved: Vec<&&EvalRecord> = recs
+            .iter()
+            .filter(|r| r.solution_found == Some(true))
+            .collect();
+        bias.push(BiasPoint {
+            model: model.to_string(),
+            selector,
+            d_cutoff,
+            chains: recs.len(),
+            solve_rate: solved.len() as f64 / recs.len().max(1) as f64,
+            mean_cost: mean(solved.iter().filter_map(|r| r.cost.map(|c| c as f64))),
+        });
+    }
+    Report {
+        table1,
+        table2_methods: (sim_m, task_m),
+        table2,
+        bias,
+    }
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.0}%", 100.0 * x)
+}
+
+fn opt<T>(x: Option<T>, f: impl Fn(T) -> String) -> String {
+    x.map_or_else(|| "--".to_string(), f)
+}
+
+impl Report {
+    /// The tables as Markdown.
+    pub fn markdown(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "## Table 1: Chain-4\n");
+        let _ = writeln!(
+            s,
+            "| method | chains | applicable | solution found | success rate | feasible | plan time (s) | mean cost |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        for r in &self.table1 {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                r.method,
+                r.chains,
+                r.applicable,
+                opt(r.solution_found, pct),
+                pct(r.success_rate),
+                pct(r.feasible),
+                opt(r.plan_seconds, |t| format!("{t:.2}")),
+                opt(r.mean_cost, |c| format!("{c:.0}")),
+            );
+        }
+        let (sm, tm) = &self.table2_methods;
+        let _ = writeln!(
+            s,
+            "\n## Table 2: by task family (chains containing the family)\n\nsimulator: {}, task model: {}\n",
+            sm.as_deref().unwrap_or("--"),
+            tm.as_deref().unwrap_or("--")
+        );
+        let _ = writeln!(
+            s,
+            "| family | chains | sim found | sim success | sim feasible | task found | task success | task feasible | task/sim success |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        let cell = |r: &Option<Rates>| match r {
+            Some(r) => format!(
+                "{} | {} | {}",
+                pct(r.solution_found),
+                pct(r.success_rate),
+                pct(r.feasible)
+            ),
+            None => "-- | -- | --".into(),
+        };
+        for r in &self.table2 {
+            let n = r.sim.as_ref().or(r.task.as_ref()).map_or(0, |x| x.chains);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                r.family,
+                n,
+                cell(&r.sim),
+                cell(&r.task),
+                opt(r.success_ratio, |x| format!("{x:.2}")),
+            );
+        }
+        let _ = writeln!(s, "\n## Bias of the search\n");
+        let _ = writeln!(
+            s,
+            "| model | selector | d_cutoff | chains | solved | mean cost |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|");
+        for b in &self.bias {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} |",
+                b.model,
+                b.selector,
+                opt(b.d_cutoff, |d| format!("{d}")),
+                b.chains,
+                pct(b.solve_rate),
+                opt(b.mean_cost, |c| format!("{c:.0}")),
+            );
+        }
+        s
+    }
+}
+
+/// Writes the bias figure as SVG: solve rate (left) and mean cost of solved chains (right)
+/// against d_cutoff (log scale) for each model's TDC selector, L2 and uniform as dashed
+/// horizontal lines.
+pub fn bias_figure(rep: &Report, path: &Path) -> Result<()> {
+    let (w, h, pad) = (420.0, 300.0, 50.0);
+    let mut svg = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" font-family="sans-serif" font-size="11">"#,
+        2.0 * w,
+        h
+    );
+    let cutoffs: Vec<f64> = rep.bias.iter().filter_map(|b| b.d_cutoff).collect();
+    let (lo, hi) = cutoffs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &d| {
+            (a.min(d), b.max(d))
+        });
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        (lo.log2(), hi.log2())
+    } else {
+        (2.0, 7.0)
+    };
+    let max_cost = rep
+        .bias
+        .iter()
+        .filter_map(|b| b.mean_cost)
+        .fold(1.0f64, f64::max);
+    let colors = [
+        ("sim", "#1f77b4"),
+        ("task", "#d62728"),
+        ("action", "#2ca02c"),
+    ];
+    for (panel, title) in [(0, "solve rate"), (1, "mean cost (steps)")] {
+        let x0 = panel as f64 * w;
+        let px = |d: f64| x0 + pad + (d.log2() - lo) / (hi - lo) * (w - 2.0 * pad);
+        let py = |v: f64| {
+            let t = if panel == 0 { v } else { v / max_cost };
+            h - pad - t * (h - 2.0 * pad)
+        };
+        let _ = write!(
+            svg,
+            r#"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="black"/><text x="{}" y="20">{title} vs d_cutoff (log2)</text>"#,
+            x0 + pad,
+            pad,
+            w - 2.0 * pad,
+            h - 2.0 * pad,
+            x0 + pad
+        );
+        for d in &cutoffs {
+            let _ = write!(
+                svg,
+                r#"<text x="{}" y="{}" text-anchor="middle">{d}</text>"#,
+                px(*d),
+                h - pad + 15.0
+            );
+        }
+        let top = if panel == 0 {
+            "100%".to_string()
+        } else {
+            format!("{max_cost:.0}")
+        };
+        let _ = write!(
+            svg,
+            r#"<text x="{}" y="{}" text-anchor="end">{top}</text><text x="{}" y="{}" text-anchor="end">0</text>"#,
+            x0 + pad - 4.0,
+            pad + 4.0,
+            x0 + pad - 4.0,
+            h - pad
+        );
+        for (k, (model, color)) in colors.iter().enumerate() {
+            let value = |b: &BiasPoint| {
+                if panel == 0 {
+                    Some(b.solve_rate)
+                } else {
+                    b.mean_cost
+                }
+            };
+            let mut pts: Vec<(f64, f64)> = rep
+                .bias
+                .iter()
+                .filter(|b| b.model == *model && b.selector == "tdc")
+                .filter_map(|b| Some((b.d_cutoff?, value(b)?)))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if !pts.is_empty() {
+                let line: Vec<String> = pts
+                    .iter()
+                    .map(|&(d, v)| format!("{:.1},{:.1}", px(d), py(v)))
+                    .collect();
+                let _ = write!(
+                    svg,
+                    r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
+                    line.join(" ")
+                );
+                let _ = write!(
+                    svg,
+                    r#"<text x="{}" y="{}" fill="{color}">{model} tdc</text>"#,
+                    x0 + w - pad - 90.0,
+                    pad + 14.0 + 14.0 * k as f64
+                );
+            }
+            for (sel, dash) in [("l2", "6,3"), ("uniform", "2,3")] {
+                if let Some(v) = rep
+                    .bias
+                    .iter()
+                    .find(|b| b.model == *model && b.selector == sel)
+                    .and_then(value)
+                {
+                    let _ = write!(
+                        svg,
+                        r#"<line x1="{}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="{color}" stroke-dasharray="{dash}"/><text x="{}" y="{:.1}" fill="{color}">{model} {sel}</text>"#,
+                        x0 + pad,
+                        x0 + w - pad,
+                        x0 + pad + 4.0,
+                        py(v) - 3.0,
+                        y = py(v)
+                    );
+                }
+            }
+        }
+    }
+    svg.push_str("</svg>\n");
+    std::fs::write(path, svg).map_err(|source| EvalError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}

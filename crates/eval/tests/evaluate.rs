@@ -1,0 +1,175 @@
+//! BELT on the playground with the committed models: plans are deterministic, executions are
+//! judged by the chain detector, and a killed evaluation resumes without losing or redoing
+//! work.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use belt_core::{PlannerConfig, SelectorKind};
+use belt_eval::baselines::{CemConfig, cem, scripted_goals};
+use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
+use belt_eval::layout::layout_info;
+use belt_eval::planning::{
+    ChainProblem, GoalBank, ModelKind, Models, PlanSettings, SimPropagator, execute, plan_chain,
+};
+use belt_eval::report::report;
+use belt_learn::{Policy, Tdc};
+use belt_playground::task::Task;
+
+fn models_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models")
+}
+
+fn models() -> Models {
+    let dir = models_dir();
+    let layout = layout_info();
+    Models {
+        policy: Arc::new(Policy::load_for_layout(dir.join("policy"), &layout).expect("policy")),
+        tdc: Some(Arc::new(
+            Tdc::load_for_layout(dir.join("tdc"), &layout).expect("tdc"),
+        )),
+        goals: Arc::new(GoalBank::load(&dir.join("goals.json")).expect("goals")),
+        learned: None,
+    }
+}
+
+fn small_planner() -> PlannerConfig {
+    PlannerConfig {
+        samples: 24,
+        ..PlannerConfig::default()
+    }
+}
+
+#[test]
+fn sim_plans_are_deterministic_and_execute_from_the_start() {
+    let m = models();
+    let problem = ChainProblem::new(vec![Task::OpenDrawer, Task::PushRed], 3).unwrap();
+    let settings = PlanSettings {
+        model: ModelKind::Sim,
+        selector: SelectorKind::Tdc { d_cutoff: 64.0 },
+        planner: small_planner(),
+        seed: 5,
+    };
+    let a = plan_chain(&problem, &m, &settings).unwrap();
+    let b = plan_chain(&problem, &m, &settings).unwrap();
+    assert_eq!(a.edges, b.edges);
+    assert_eq!(a.states, b.states);
+    assert_eq!(a.nodes, 25);
+    // The path's states start at the problem's start and follow its edges.
+    assert_eq!(a.states.len(), a.edges.len() + 1);
+    let cost: u64 = a.edges.iter().map(|e| u64::from(e.steps)).sum();
+    assert_eq!(cost, a.cost);
+    let v1 = execute(&problem, &m.policy, &a.edges, 2, 9).unwrap();
+    let v2 = execute(&problem, &m.policy, &a.edges, 2, 9).unwrap();
+    assert_eq!(v1, v2);
+    assert_eq!(v1.len(), 2);
+}
+
+#[test]
+fn scripted_goals_complete_the_chain_and_cem_spends_its_budget() {
+    let m = models();
+    let problem = ChainProblem::new(vec![Task::OpenDrawer, Task::CloseDrawer], 1).unwrap();
+    let sg = scripted_goals(&problem, 1, 5)
+        .unwrap()
+        .expect("the skills do this chain");
+    assert_eq!(sg.goals.len(), 2);
+    // The drawer is open at the first goal and closed at the second.
+    assert!(sg.goals[0][6] > 0.1, "drawer at goal 1: {}", sg.goals[0][6]);
+    assert!(
+        sg.goals[1][6] < 0.05,
+        "drawer at goal 2: {}",
+        sg.goals[1][6]
+    );
+    let mut prop = SimPropagator::new(m.policy.clone()).unwrap();
+    let cfg = CemConfig::with_budget(16, 2, 2, 3);
+    let out = cem(&problem, &m.policy, &m.goals, &mut prop, &cfg).unwrap();
+    assert_eq!(out.edges_rolled, 16);
+    assert_eq!(out.edges.len(), 2);
+    assert!(out.tasks_done <= 2);
+}
+
+#[test]
+fn method_names_round_trip_and_bad_ones_are_refused() {
+    for s in [
+        "belt-sim:tdc64",
+        "belt-task:l2",
+        "belt-action:uniform",
+        "cem-sim",
+        "cem-task",
+        "lmp",
+        "chain-lmp",
+    ] {
+        assert_eq!(Method::parse(s, 64.0).unwrap().name(), s);
+    }
+    assert_eq!(
+        Method::parse("belt-sim", 32.0).unwrap().name(),
+        "belt-sim:tdc32"
+    );
+    for bad in [
+        "belt",
+        "belt-gpu",
+        "cem-sim:l2",
+        "lmp:tdc4",
+        "belt-sim:tdcx",
+    ] {
+        let e = Method::parse(bad, 64.0).unwrap_err().to_string();
+        assert!(e.contains("belt-sim"), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
+    let m = models();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("results.jsonl");
+    let methods = [
+        Method::parse("belt-sim:l2", 64.0).unwrap(),
+        Method::parse("chain-lmp", 64.0).unwrap(),
+    ];
+    let cfg = EvalConfig {
+        planner: small_planner(),
+        replays: 2,
+        seed: 4,
+        ..EvalConfig::default()
+    };
+    let chains = select_chains(Some(3), 4);
+    // First run: two of the three chains, then a kill in the middle of writing a line.
+    run_eval(&methods, &chains[..2], (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+    let first = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(first.lines().count(), 4);
+    let torn = &first.lines().next().unwrap()[..20];
+    std::fs::write(&out, format!("{first}{torn}")).unwrap();
+    // The rerun skips the four recorded pairs, drops the torn line and runs the rest.
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.ran), (4, 2));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with(&first), "recorded lines were rewritten");
+    let recs = read_records(&[&out]).unwrap();
+    assert_eq!(recs.len(), 6);
+    let mut keys: Vec<_> = recs
+        .iter()
+        .map(|r| (r.method.clone(), r.chain_index))
+        .collect();
+    keys.sort();
+    keys.dedup();
+    assert_eq!(keys.len(), 6);
+    // A third run does nothing.
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.ran), (6, 0));
+    // Shards partition the chains.
+    let a = dir.path().join("a.jsonl");
+    let b = dir.path().join("b.jsonl");
+    let only = [methods[1]];
+    run_eval(&only, &chains, (0, 2), &m, &cfg, &a, &|_| {}).unwrap();
+    run_eval(&only, &chains, (1, 2), &m, &cfg, &b, &|_| {}).unwrap();
+    let merged = read_records(&[&a, &b]).unwrap();
+    let mut idx: Vec<usize> = merged.iter().map(|r| r.chain_index).collect();
+    idx.sort();
+    let mut want: Vec<usize> = chains.iter().map(|c| c.0).collect();
+    want.sort();
+    assert_eq!(idx, want);
+    // The report has a row per method.
+    let rep = report(&recs);
+    assert_eq!(rep.table1.len(), 2);
+    assert!(rep.markdown().contains("| chain-lmp |"));
+}
