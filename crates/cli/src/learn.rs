@@ -298,6 +298,10 @@ enum PolicyWhat {
         /// Take the most probable mixture component's mean instead of sampling actions.
         #[arg(long)]
         greedy: bool,
+        /// Shortest rollout (control steps); a task whose scripted execution took longer gets
+        /// that long. The benchmark's default is 96.
+        #[arg(long, default_value_t = 96)]
+        min_steps: usize,
         /// Print `{"arch":..,"tasks":{..},"mean":M}` as the last line.
         #[arg(long)]
         json: bool,
@@ -311,8 +315,12 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
         trials,
         seed,
         greedy,
+        min_steps,
         json,
     } = &args.what;
+    if *min_steps == 0 {
+        bail!("--min-steps 0 gives the policy no time; give at least 1");
+    }
     let policy = Policy::load_for_layout(model, &layout_info())
         .with_context(|| format!("loading the policy in {}", model.display()))?;
     let cfg = GoalReachingConfig {
@@ -323,6 +331,7 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
         } else {
             ActionMode::Sample
         },
+        min_steps: *min_steps,
         ..GoalReachingConfig::default()
     };
     let report = policy_check(&policy, &cfg)?;

@@ -328,9 +328,12 @@ pub struct EvalArgs {
         default_value = "belt-task,belt-sim,cem-sim,cem-task,lmp,chain-lmp"
     )]
     methods: String,
-    /// How many Chain-4 chains (drawn by --seed), or `all`.
+    /// How many chains (drawn by --seed), or `all`.
     #[arg(long, default_value = "100")]
     chains: String,
+    /// Chain length (the paper: Chain-4). Keep one length per results file.
+    #[arg(long, default_value_t = 4)]
+    length: usize,
     /// Executions per plan.
     #[arg(long, default_value_t = 9)]
     replays: usize,
@@ -380,7 +383,13 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         )
     });
     let models = args.models.load(need_tdc)?;
-    let chains = select_chains(count, args.seed);
+    if args.length == 0 {
+        bail!("--length 0 has no tasks to plan; give at least 1 (the paper: 4)");
+    }
+    let chains = select_chains(args.length, count, args.seed);
+    if chains.is_empty() {
+        bail!("there are no valid chains of length {}", args.length);
+    }
     let cfg = EvalConfig {
         planner: args.planner.config(),
         replays: args.replays,
@@ -443,7 +452,7 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
     if records.is_empty() {
         bail!("no records in the result files; run `belt eval` first");
     }
-    let rep: Report = report(&records);
+    let rep: Report = report(&records)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let md = rep.markdown();

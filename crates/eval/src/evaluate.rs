@@ -147,7 +147,10 @@ impl Default for EvalConfig {
 pub struct EvalRecord {
     /// Method name ([`Method::name`]).
     pub method: String,
-    /// Index of the chain in `symbolic::chains(4)` order.
+    /// Chain length (records written before the field existed are Chain-4).
+    #[serde(default = "chain4")]
+    pub length: usize,
+    /// Index of the chain in `symbolic::chains(length)` order.
     pub chain_index: usize,
     /// The chain's task names, comma-separated.
     pub chain: String,
@@ -172,6 +175,10 @@ pub struct EvalRecord {
     pub search_size: Option<usize>,
 }
 
+fn chain4() -> usize {
+    4
+}
+
 impl EvalRecord {
     /// Whether at least one execution succeeded.
     pub fn feasible(&self) -> bool {
@@ -188,10 +195,10 @@ impl EvalRecord {
     }
 }
 
-/// The chains of an evaluation: `count` of Chain-4 drawn without replacement by `seed`
-/// (`None`: all of them, in order), as `(index in chains(4), tasks)`.
-pub fn select_chains(count: Option<usize>, seed: u64) -> Vec<(usize, Vec<Task>)> {
-    let all = symbolic::chains(4);
+/// The chains of an evaluation: `count` of Chain-`length` drawn without replacement by `seed`
+/// (`None`: all of them, in order), as `(index in chains(length), tasks)`.
+pub fn select_chains(length: usize, count: Option<usize>, seed: u64) -> Vec<(usize, Vec<Task>)> {
+    let all = symbolic::chains(length);
     let mut idx: Vec<usize> = (0..all.len()).collect();
     if let Some(n) = count {
         idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
@@ -217,6 +224,7 @@ pub fn run_one(
     let problem = ChainProblem::new(tasks.to_vec(), seed)?;
     let mut rec = EvalRecord {
         method: method.name(),
+        length: tasks.len(),
         chain_index,
         chain: problem.name(),
         start: problem.start.to_string(),
@@ -366,11 +374,11 @@ pub fn run_eval(
             accepted: "k/n with 0 <= k < n",
         });
     }
-    let done: BTreeSet<(String, usize)> = if out.exists() {
+    let done: BTreeSet<(String, usize, usize)> = if out.exists() {
         trim_partial_line(out)?;
         read_records(&[out])?
             .into_iter()
-            .map(|r| (r.method, r.chain_index))
+            .map(|r| (r.method, r.length, r.chain_index))
             .collect()
     } else {
         BTreeSet::new()
@@ -382,7 +390,7 @@ pub fn run_eval(
             if pos % n != k {
                 continue;
             }
-            if done.contains(&(m.name(), *index)) {
+            if done.contains(&(m.name(), tasks.len(), *index)) {
                 skipped += 1;
             } else {
                 jobs.push((*m, *index, tasks.clone()));

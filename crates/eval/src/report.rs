@@ -83,6 +83,8 @@ pub struct BiasPoint {
 /// Everything `belt report` writes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
+    /// Chain length of the records.
+    pub length: usize,
     /// Table 1, one row per method.
     pub table1: Vec<MethodRow>,
     /// The BELT methods Table 2 compares (simulator, task model).
@@ -119,8 +121,18 @@ fn replays_of(recs: &[&EvalRecord]) -> usize {
     recs.iter().map(|r| r.replays).max().unwrap_or(0).max(1)
 }
 
-/// Builds the tables and the bias figure's points.
-pub fn report(records: &[EvalRecord]) -> Report {
+/// Builds the tables and the bias figure's points; the records must share one chain length.
+pub fn report(records: &[EvalRecord]) -> Result<Report> {
+    let mut lengths: Vec<usize> = records.iter().map(|r| r.length).collect();
+    lengths.sort_unstable();
+    lengths.dedup();
+    if lengths.len() > 1 {
+        return Err(EvalError::Parameter {
+            name: "records",
+            value: format!("chain lengths {lengths:?}"),
+            accepted: "records of one chain length; report each length separately",
+        });
+    }
     // Last record wins for a repeated (method, chain) (merged shards may overlap).
     let mut by: BTreeMap<String, BTreeMap<usize, &EvalRecord>> = BTreeMap::new();
     for r in records {
@@ -217,12 +229,13 @@ pub fn report(records: &[EvalRecord]) -> Report {
             mean_cost: mean(solved.iter().filter_map(|r| r.cost.map(|c| c as f64))),
         });
     }
-    Report {
+    Ok(Report {
+        length: lengths.first().copied().unwrap_or(4),
         table1,
         table2_methods: (sim_m, task_m),
         table2,
         bias,
-    }
+    })
 }
 
 fn pct(x: f64) -> String {
@@ -237,7 +250,7 @@ impl Report {
     /// The tables as Markdown.
     pub fn markdown(&self) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "## Table 1: Chain-4\n");
+        let _ = writeln!(s, "## Table 1: Chain-{}\n", self.length);
         let _ = writeln!(
             s,
             "| method | chains | applicable | solution found | success rate | feasible | plan time (s) | mean cost |"
@@ -266,7 +279,7 @@ impl Report {
         );
         let _ = writeln!(
             s,
-            "| family | chains | sim found | sim success | sim feasible | task found | task success | task feasible | task/sim success |"
+            "| family | chains (sim / task) | sim found | sim success | sim feasible | task found | task success | task feasible | task/sim success |"
         );
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         let cell = |r: &Option<Rates>| match r {
@@ -279,12 +292,13 @@ impl Report {
             None => "-- | -- | --".into(),
         };
         for r in &self.table2 {
-            let n = r.sim.as_ref().or(r.task.as_ref()).map_or(0, |x| x.chains);
+            let n = |x: &Option<Rates>| x.as_ref().map_or(0, |x| x.chains);
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} |",
+                "| {} | {} / {} | {} | {} | {} |",
                 r.family,
-                n,
+                n(&r.sim),
+                n(&r.task),
                 cell(&r.sim),
                 cell(&r.task),
                 opt(r.success_ratio, |x| format!("{x:.2}")),

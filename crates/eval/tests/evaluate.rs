@@ -132,7 +132,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         seed: 4,
         ..EvalConfig::default()
     };
-    let chains = select_chains(Some(3), 4);
+    let chains = select_chains(4, Some(3), 4);
     // First run: two of the three chains, then a kill in the middle of writing a line.
     run_eval(&methods, &chains[..2], (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
     let first = std::fs::read_to_string(&out).unwrap();
@@ -169,7 +169,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     want.sort();
     assert_eq!(idx, want);
     // The report has a row per method.
-    let rep = report(&recs);
+    let rep = report(&recs).unwrap();
     assert_eq!(rep.table1.len(), 2);
     assert!(rep.markdown().contains("| chain-lmp |"));
 }

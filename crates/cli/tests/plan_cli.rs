@@ -1,0 +1,112 @@
+//! `belt plan`, `belt execute`, `belt eval`, `belt report` on the committed models, and their
+//! errors.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn belt(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_belt"))
+        .current_dir(root())
+        .args(args)
+        .output()
+        .expect("run belt")
+}
+
+fn last_json(out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().expect("some output");
+    serde_json::from_str(last).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {last}"))
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn a_task_model_plan_is_written_executed_and_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = tmp.path().join("plan.json");
+    let p = plan.to_str().unwrap();
+    let out = belt(&[
+        "plan",
+        "--chain",
+        "open_drawer,close_drawer",
+        "--start",
+        "1",
+        "--model",
+        "task",
+        "--samples",
+        "50",
+        "--seed",
+        "0",
+        "--out",
+        p,
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = last_json(&out);
+    assert_eq!(v["nodes"], 51);
+    assert_eq!(v["chain"], "open_drawer,close_drawer");
+    let out = belt(&["execute", p, "--replays", "2", "--seed", "3", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = last_json(&out);
+    assert_eq!(v["replays"], 2);
+    assert_eq!(v["verdicts"].as_array().unwrap().len(), 2);
+
+    let res = tmp.path().join("r.jsonl");
+    let r = res.to_str().unwrap();
+    let out = belt(&[
+        "eval",
+        "--methods",
+        "belt-task:l2,chain-lmp",
+        "--chains",
+        "2",
+        "--samples",
+        "20",
+        "--replays",
+        "1",
+        "--seed",
+        "2",
+        "--out",
+        r,
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(std::fs::read_to_string(&res).unwrap().lines().count(), 4);
+    let rep = tmp.path().join("rep");
+    let out = belt(&["report", r, "--out", rep.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(last_json(&out)["table1"].as_array().unwrap().len(), 2);
+    assert!(rep.join("report.md").is_file() && rep.join("bias.svg").is_file());
+}
+
+#[test]
+fn bad_planning_input_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let junk = tmp.path().join("junk.json");
+    std::fs::write(&junk, "{\"not\": \"a plan\"}").unwrap();
+    let r = tmp.path().join("r.jsonl");
+    let r = r.to_str().unwrap();
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["plan", "--chain", "open_drawer", "--model", "quantum"],
+            "sim, task or action",
+        ),
+        (&["plan", "--chain", "close_drawer,sweep_object"], "admits"),
+        (
+            &["eval", "--methods", "belt-gpu", "--out", r],
+            "belt-sim|belt-task",
+        ),
+        (&["eval", "--shard", "2/2", "--out", r], "0 <= k < n"),
+        (&["execute", junk.to_str().unwrap()], "not a plan"),
+    ];
+    for (args, want) in cases {
+        let out = belt(args);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = stderr(&out);
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
