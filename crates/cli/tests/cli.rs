@@ -1,19 +1,7 @@
 //! The `belt` binary's conventions: last-line JSON, readable errors, non-zero exit codes.
 
-use std::process::{Command, Output};
-
-fn belt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_belt"))
-        .args(args)
-        .output()
-        .expect("run belt")
-}
-
-fn last_json(out: &Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let last = stdout.lines().last().expect("some output");
-    serde_json::from_str(last).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {last}"))
-}
+mod common;
+use common::{belt, last_json};
 
 #[test]
 fn chains_prints_the_pinned_count_as_json() {

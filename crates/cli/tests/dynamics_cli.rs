@@ -2,27 +2,8 @@
 //! reports, and a model of another kind, another layout or with damaged weights refused with
 //! exit code 1.
 
-use std::process::{Command, Output};
-
-fn belt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_belt"))
-        .args(args)
-        .output()
-        .expect("run belt")
-}
-
-/// Runs `belt`, expects exit code 1 and returns its stderr.
-fn fails(args: &[&str]) -> String {
-    let o = belt(args);
-    assert_eq!(o.status.code(), Some(1), "{args:?} did not fail");
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn last_json(out: &Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let last = stdout.lines().last().expect("some output");
-    serde_json::from_str(last).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {last}"))
-}
+mod common;
+use common::{belt, fails, last_json};
 
 /// Random-walk play in the playground's layout (no simulation: the check needs the layout only).
 fn random_play(dir: &std::path::Path) {

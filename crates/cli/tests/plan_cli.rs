@@ -1,26 +1,9 @@
 //! `belt plan`, `belt execute`, `belt eval`, `belt report` on the committed models, and their
 //! errors.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn belt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_belt"))
-        .current_dir(root())
-        .args(args)
-        .output()
-        .expect("run belt")
-}
-
-fn last_json(out: &Output) -> serde_json::Value {
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let last = stdout.lines().last().expect("some output");
-    serde_json::from_str(last).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {last}"))
-}
+mod common;
+use common::{belt_at_root as belt, last_json};
+use std::process::Output;
 
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()

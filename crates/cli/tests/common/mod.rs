@@ -1,0 +1,41 @@
+//! Helpers shared by the binary's integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// The workspace root (where the committed `models/` are).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Runs `belt` with `args` in the test's working directory.
+pub fn belt(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_belt"))
+        .args(args)
+        .output()
+        .expect("run belt")
+}
+
+/// Runs `belt` with `args` from the workspace root.
+pub fn belt_at_root(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_belt"))
+        .current_dir(root())
+        .args(args)
+        .output()
+        .expect("run belt")
+}
+
+/// Runs `belt`, expects exit code 1 and returns its stderr.
+pub fn fails(args: &[&str]) -> String {
+    let o = belt(args);
+    assert_eq!(o.status.code(), Some(1), "{args:?} did not fail");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The last line of stdout, parsed as JSON.
+pub fn last_json(out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().expect("some output");
+    serde_json::from_str(last).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {last}"))
+}
