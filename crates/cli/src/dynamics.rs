@@ -62,7 +62,7 @@ fn summary(r: &DynamicsTrainReport) -> String {
 
 /// Where a check's data comes from when no `--data` is given: fresh play and rollouts.
 #[derive(Debug, Args)]
-struct FreshArgs {
+pub(crate) struct FreshArgs {
     /// Policy that collects the fresh rollouts (for the task model: the one it was trained on).
     #[arg(long, default_value = "models/policy-gcbc")]
     policy: PathBuf,
@@ -74,7 +74,7 @@ struct FreshArgs {
     rollouts: usize,
     /// Seed of the fresh data (the default models were trained on seed-0 data).
     #[arg(long, default_value_t = FreshData::default().seed)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Keep the fresh data in this folder (default: a temporary folder, removed afterwards).
     #[arg(long)]
     work: Option<PathBuf>,
@@ -82,7 +82,7 @@ struct FreshArgs {
 
 impl FreshArgs {
     /// Makes the fresh data and hands its (play, rollouts) folders to `f`.
-    fn with_data<T>(
+    pub(crate) fn with_data<T>(
         &self,
         check_policy: impl FnOnce(&Policy) -> Result<()>,
         f: impl FnOnce(&Path, &Path) -> Result<T>,

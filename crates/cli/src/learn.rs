@@ -415,15 +415,16 @@ enum TdcWhat {
         /// TDC folder.
         #[arg(long)]
         model: PathBuf,
-        /// The data folders it was trained on (same order), comma separated.
-        #[arg(long, value_delimiter = ',', required = true)]
+        /// The data folders it was trained on (same order), comma separated: pairs from their
+        /// held-out episodes. Without it, fresh play and rollouts (the options below; `--seed`
+        /// also seeds the pair draw).
+        #[arg(long, value_delimiter = ',')]
         data: Vec<PathBuf>,
         /// Pairs to evaluate.
         #[arg(long, default_value_t = 20_000)]
         pairs: usize,
-        /// Seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        fresh: crate::dynamics::FreshArgs,
         /// Print `{"accuracy":A,"within_one_bin":W,"pairs":N,...}` as the last line.
         #[arg(long)]
         json: bool,
@@ -436,12 +437,19 @@ pub fn tdc(args: &TdcArgs) -> Result<()> {
         model,
         data,
         pairs,
-        seed,
+        fresh,
         json,
     } = &args.what;
-    let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
-    let r = tdc_check(model, &dirs, *pairs, *seed)
-        .with_context(|| format!("checking the TDC in {}", model.display()))?;
+    let check = |dirs: &[&std::path::Path]| {
+        tdc_check(model, dirs, *pairs, fresh.seed)
+            .with_context(|| format!("checking the TDC in {}", model.display()))
+    };
+    let r = if data.is_empty() {
+        fresh.with_data(|_| Ok(()), |play, rollouts| check(&[play, rollouts]))?
+    } else {
+        let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
+        check(&dirs)?
+    };
     if *json {
         println!(
             "{}",

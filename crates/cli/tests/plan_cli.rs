@@ -93,3 +93,26 @@ fn bad_planning_input_is_a_clear_error() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn the_tdc_check_runs_on_fresh_data_without_a_data_folder() {
+    let out = belt(&[
+        "tdc",
+        "check",
+        "--model",
+        "models/tdc",
+        "--play-minutes",
+        "2",
+        "--rollouts",
+        "60",
+        "--pairs",
+        "500",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = last_json(&out);
+    assert_eq!(v["pairs"], 500);
+    let acc = v["accuracy"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&acc), "{acc}");
+    assert!(v["within_one_bin"].as_f64().unwrap() >= acc);
+}
