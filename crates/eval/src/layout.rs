@@ -39,5 +39,6 @@ pub fn play_meta(seed: u64) -> PlayMeta {
         env_version: env_version(),
         seed,
         control_hz: CONTROL_HZ,
+        generator: None,
     }
 }

@@ -24,7 +24,11 @@ pub fn record_play(
         });
     }
     let total = (minutes * 60.0 * CONTROL_HZ).round() as u64;
-    let mut writer = PlayWriter::create(out, play_meta(config.seed))?;
+    let meta = belt_learn::PlayMeta {
+        generator: serde_json::to_value(config).ok(),
+        ..play_meta(config.seed)
+    };
+    let mut writer = PlayWriter::create(out, meta)?;
     let mut generator = PlayGenerator::new(config)?;
     let mut episode = None;
     let mut done = 0u64;

@@ -28,6 +28,20 @@ fn play_train_and_check_end_to_end() {
     assert_eq!(data.state_dim(), 23);
     assert_eq!(data.action_dim(), 5);
     assert_eq!(data.sidecar.meta.layout, layout_info());
+    // The sidecar records the generator's settings, not only its seed.
+    let generator: PlayConfig = serde_json::from_value(
+        data.sidecar
+            .meta
+            .generator
+            .clone()
+            .expect("generator settings"),
+    )
+    .unwrap();
+    assert_eq!(generator.seed, 5);
+    assert_eq!(
+        generator.reach_probability,
+        PlayConfig::default().reach_probability
+    );
 
     let cfg = TrainConfig {
         arch: Arch::Gcbc,

@@ -30,6 +30,7 @@ fn trained(arch: Arch, root: &std::path::Path) -> Policy {
             env_version: "bench".into(),
             seed: 0,
             control_hz: 30.0,
+            generator: None,
         };
         let mut w = PlayWriter::create(&data, meta).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(0);

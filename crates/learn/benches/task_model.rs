@@ -36,6 +36,7 @@ fn meta() -> PlayMeta {
         env_version: "bench".into(),
         seed: 0,
         control_hz: 30.0,
+        generator: None,
     }
 }
 

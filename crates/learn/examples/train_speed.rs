@@ -28,6 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         env_version: "speed".into(),
         seed: 0,
         control_hz: 30.0,
+        generator: None,
     };
     let mut w = PlayWriter::create(&data, meta)?;
     let mut rng = ChaCha8Rng::seed_from_u64(0);

@@ -62,6 +62,10 @@ pub struct PlayMeta {
     pub seed: u64,
     /// Control rate in Hz (for the duration in minutes).
     pub control_hz: f64,
+    /// Settings of the generator that produced the data (e.g. the play generator's activity
+    /// probabilities), where it recorded them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<serde_json::Value>,
 }
 
 impl PlayMeta {

@@ -34,6 +34,7 @@ pub fn meta(seed: u64) -> PlayMeta {
         env_version: "toy-reach 1".into(),
         seed,
         control_hz: 30.0,
+        generator: None,
     }
 }
 
