@@ -281,6 +281,7 @@ struct StageDist {
 }
 
 /// One evaluated sequence.
+#[derive(Clone)]
 struct Candidate {
     tasks: Vec<(PgTask, u32)>,
     done: usize,
@@ -360,13 +361,7 @@ pub fn cem(
         if best.as_ref().is_none_or(|b| {
             (pop[0].done, std::cmp::Reverse(pop[0].cost)) > (b.done, std::cmp::Reverse(b.cost))
         }) {
-            let c = &pop[0];
-            best = Some(Candidate {
-                tasks: c.tasks.clone(),
-                done: c.done,
-                cost: c.cost,
-                zs: c.zs.clone(),
-            });
+            best = Some(pop[0].clone());
         }
         let elites = &pop[..cfg.elites.min(pop.len())];
         dists = Some(

@@ -22,9 +22,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::{CemConfig, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
-use crate::planning::{
-    ChainProblem, ModelKind, Models, PlanSettings, SimPropagator, execute, plan_chain,
-};
+use crate::planning::{ChainProblem, ModelKind, Models, PlanSettings, execute, plan_chain};
 use crate::{EvalError, Result};
 
 /// A method of the evaluation.
@@ -260,18 +258,7 @@ pub fn run_one(
         }
         Method::Cem { model } => {
             let t0 = std::time::Instant::now();
-            let mut prop = match model {
-                ModelKind::Sim => Box::new(SimPropagator::new(policy.clone())?) as Box<_>,
-                kind => models
-                    .learned
-                    .as_ref()
-                    .ok_or(EvalError::Parameter {
-                        name: "method",
-                        value: method.name(),
-                        accepted: "cem-sim, or cem-task with the task model loaded",
-                    })?
-                    .propagator(kind, policy.clone())?,
-            };
+            let mut prop = models.propagator(model)?;
             let ccfg =
                 CemConfig::with_budget(cfg.planner.samples, tasks.len(), cfg.cem_iterations, seed);
             let out = cem(&problem, policy, &models.goals, prop.as_mut(), &ccfg)?;

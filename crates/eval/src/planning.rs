@@ -18,8 +18,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use belt_core::{
-    Belt, Edge, NearestL2, Observation as CoreObservation, PlanRng, PlanStatus, PlannerConfig,
-    Propagator, SelectorKind, TaskSampler, TdcCutoff, Uniform,
+    Belt, Edge, NearestL2, NodeId, Observation as CoreObservation, PlanRng, PlanStatus,
+    PlannerConfig, Propagator, Selector, SelectorKind, TaskSampler, TdcCutoff, Uniform,
 };
 use belt_learn::{PlayData, Policy, RolloutData, Scratch, Tdc};
 use belt_playground::detect::ChainDetector;
@@ -399,6 +399,24 @@ pub struct Models {
     pub learned: Option<Arc<dyn LearnedEdges>>,
 }
 
+impl Models {
+    /// The propagator for `kind`: the policy in the simulator, or a learned model.
+    pub fn propagator(&self, kind: ModelKind) -> Result<Box<dyn Propagator<PgState, PgTask>>> {
+        match kind {
+            ModelKind::Sim => Ok(Box::new(SimPropagator::new(self.policy.clone())?)),
+            kind => self
+                .learned
+                .as_ref()
+                .ok_or(EvalError::Parameter {
+                    name: "model",
+                    value: kind.name().into(),
+                    accepted: "sim, or task/action with the learned models loaded",
+                })?
+                .propagator(kind, self.policy.clone()),
+        }
+    }
+}
+
 /// A learned propagator factory (the task and action models live in `crate::edges`).
 pub trait LearnedEdges: Send + Sync {
     /// A propagator for `kind` (`Task` or `Action`), or an error naming what is missing.
@@ -467,53 +485,32 @@ pub fn plan_chain(
     let policy = models.policy.clone();
     let mut env = Playground::new()?;
     let root = problem.reset(&mut env)?;
-    let propagator: Box<dyn Propagator<PgState, PgTask>> = match settings.model {
-        ModelKind::Sim => Box::new(SimPropagator::new(policy.clone())?),
-        kind => models
-            .learned
-            .as_ref()
-            .ok_or(EvalError::Parameter {
-                name: "model",
-                value: kind.name().into(),
-                accepted: "sim, or task/action with the learned models loaded",
-            })?
-            .propagator(kind, policy.clone())?,
-    };
+    let propagator = models.propagator(settings.model)?;
     let sampler = BankSampler::new(models.goals.clone(), policy.latent_dim());
-    let detector = problem.detector();
-    let mut rng = PlanRng::seed_from_u64(settings.seed);
-    let result = match settings.selector {
+    let selector: Box<dyn Selector> = match settings.selector {
         SelectorKind::Tdc { d_cutoff } => {
             let tdc = models.tdc.as_ref().ok_or(EvalError::Parameter {
                 name: "selector",
                 value: "tdc".into(),
                 accepted: "l2 or uniform, or tdc with a TDC model loaded",
             })?;
-            let sel = TdcCutoff::new((**tdc).clone(), d_cutoff)?;
-            Belt::new(settings.planner.clone(), sampler, propagator, sel, detector)?
-                .plan(root, &mut rng)?
-                .into_parts()
+            Box::new(TdcCutoff::new((**tdc).clone(), d_cutoff)?)
         }
-        SelectorKind::L2 => Belt::new(
-            settings.planner.clone(),
-            sampler,
-            propagator,
-            NearestL2::new(),
-            detector,
-        )?
-        .plan(root, &mut rng)?
-        .into_parts(),
-        SelectorKind::Uniform => Belt::new(
-            settings.planner.clone(),
-            sampler,
-            propagator,
-            Uniform::new(),
-            detector,
-        )?
-        .plan(root, &mut rng)?
-        .into_parts(),
+        SelectorKind::L2 => Box::new(NearestL2::new()),
+        SelectorKind::Uniform => Box::new(Uniform::new()),
     };
-    let (status, solution, tasks_done, iterations, nodes, seconds) = result;
+    let mut rng = PlanRng::seed_from_u64(settings.seed);
+    let result = Belt::new(
+        settings.planner.clone(),
+        sampler,
+        propagator,
+        selector,
+        problem.detector(),
+    )?
+    .plan(root, &mut rng)?;
+    let end = *result.solution.nodes.last().unwrap_or(&NodeId::ROOT);
+    let tasks_done = result.tree[end].progress.next;
+    let solution = result.solution;
     let mut edges = Vec::with_capacity(solution.tasks.len());
     for (k, (task, &steps)) in solution.tasks.iter().zip(&solution.durations).enumerate() {
         let parent = &solution.states[k];
@@ -527,49 +524,15 @@ pub fn plan_chain(
     Ok(PlanOutput {
         problem: problem.clone(),
         settings: settings.clone(),
-        solved: status == PlanStatus::Exact,
+        solved: result.status == PlanStatus::Exact,
         edges,
         states: solution.states.iter().map(|s| s.obs.to_vec()).collect(),
         cost: solution.cost,
         tasks_done,
-        iterations,
-        nodes,
-        seconds,
+        iterations: result.stats.iterations,
+        nodes: result.stats.nodes,
+        seconds: result.stats.total.as_secs_f64(),
     })
-}
-
-/// The parts of a plan result [`plan_chain`] keeps: status, solution, chain tasks done at the
-/// path's end, iterations, nodes and wall time.
-type Parts = (
-    PlanStatus,
-    belt_core::Solution<PgState, PgTask>,
-    usize,
-    usize,
-    usize,
-    f64,
-);
-
-trait IntoParts {
-    fn into_parts(self) -> Parts;
-}
-
-impl IntoParts for belt_core::PlanResult<PgState, PgTask, belt_playground::detect::ChainProgress> {
-    fn into_parts(self) -> Parts {
-        let end = *self
-            .solution
-            .nodes
-            .last()
-            .unwrap_or(&belt_core::NodeId::ROOT);
-        let done = self.tree[end].progress.next;
-        (
-            self.status,
-            self.solution,
-            done,
-            self.stats.iterations,
-            self.stats.nodes,
-            self.stats.total.as_secs_f64(),
-        )
-    }
 }
 
 /// Executes a sequence of `(task, steps)` edges with the policy in the simulator from the
