@@ -1,26 +1,47 @@
 #!/usr/bin/env bash
-# Regenerate every default model from fixed seeds (~45 min on 2 cores):
-#   play data (900 simulated minutes)      -> out/play            (not committed)
-#   Play-GCBC and Play-LMP policies        -> models/policy-gcbc, models/policy
+# Regenerate every default model from fixed seeds (~1.5 h on 2 cores):
+#   play data (900 simulated minutes)                          -> out/play  (not committed)
+#   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
+#   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
+#   play + every round's corrections (DAgger-style aggregation, docs/policy.md)
+#                                                              -> models/policy-gcbc
+#   Play-LMP on the same pooled data                           -> models/policy
 #   D_pi: 20,000 rollouts of the GCBC policy (the policy BELT plans with) -> out/rollouts
-#   temporal distance classifier (play + D_pi)                -> models/tdc
-#   task model (D_pi) and action model (play + D_pi)          -> models/task-model, models/action-model
-#   BELT's 2,500 goal samples drawn from D_pi                 -> models/goals.json
+#   temporal distance classifier (play + D_pi)                 -> models/tdc
+#   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
+#   BELT's 2,500 goal samples drawn from D_pi                  -> models/goals.json
 # Each training run resumes when the script is rerun after an interruption; a finished run is
-# left as it is. MINUTES=... changes the amount of play.
+# left as it is, and a finished data folder is not recorded again. MINUTES=... changes the
+# amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BELT=./target/release/belt
 MINUTES=${MINUTES:-900}
-cargo build --release -p belt
+ROUNDS=${ROUNDS:-3}
+CORRECTIONS=${CORRECTIONS:-20000}
+# BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
+if [ -z "${BELT:-}" ]; then
+  BELT=./target/release/belt
+  cargo build --release -p belt
+fi
 if [ ! -f out/play/play.json ]; then
   "$BELT" play --minutes "$MINUTES" --seed 0 --out out/play
 fi
-"$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data out/play --out out/train-gcbc --seed 0
-"$BELT" train policy --arch lmp --config models/train-lmp.toml --data out/play --out out/train-lmp --seed 0
+"$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data out/play --out out/train-gcbc-r0 --seed 0
+data=out/play
+gcbc=out/train-gcbc-r0
+for r in $(seq 1 "$ROUNDS"); do
+  if [ ! -f "out/corrections-$r/play.json" ]; then
+    rm -rf "out/corrections-$r"
+    "$BELT" corrections --policy "$gcbc/policy" --episodes "$CORRECTIONS" --seed "$r" --out "out/corrections-$r"
+  fi
+  data="$data,out/corrections-$r"
+  gcbc="out/train-gcbc-r$r"
+  "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data "$data" --out "$gcbc" --seed 0
+done
+"$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
 # D_pi from the policy BELT plans with (GCBC: it reaches goals more often, docs/policy.md).
 if [ ! -f out/rollouts/rollouts.json ]; then
-  "$BELT" rollouts --policy out/train-gcbc/policy --play out/play --count 20000 --seed 0 --out out/rollouts
+  "$BELT" rollouts --policy "$gcbc/policy" --play out/play --count 20000 --seed 0 --out out/rollouts
 fi
 "$BELT" train tdc --data out/play,out/rollouts --out out/train-tdc --seed 0
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0
@@ -32,7 +53,7 @@ install_model() { # run-folder model-subfolder destination
   cp "$1/losses.csv" "$3/losses.csv"
 }
 install_model out/train-lmp policy models/policy
-install_model out/train-gcbc policy models/policy-gcbc
+install_model "$gcbc" policy models/policy-gcbc
 install_model out/train-tdc tdc models/tdc
 install_model out/train-task-model task-model models/task-model
 install_model out/train-action-model action-model models/action-model

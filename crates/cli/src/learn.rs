@@ -1,12 +1,13 @@
 //! `belt play`, `belt train policy`, `belt policy check`: play data, training, evaluation.
 
 use anyhow::{Context, Result, bail};
+use belt_eval::corrective::{CorrectionConfig, record_corrections};
 use belt_eval::goal_reaching::{ActionMode, GoalReachingConfig, policy_check};
 use belt_eval::layout::layout_info;
 use belt_eval::play::record_play;
 use belt_eval::rollouts::collect_rollouts;
 use belt_learn::tdc::{TdcConfig, tdc_check, train_tdc};
-use belt_learn::{Arch, Policy, TrainConfig, progress_bar, train_policy};
+use belt_learn::{Arch, PlayData, Policy, TrainConfig, progress_bar, train_on_data};
 use belt_playground::play::PlayConfig;
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -31,6 +32,10 @@ pub struct PlayArgs {
     /// Probability that the next activity is a pause (default: the play generator's).
     #[arg(long)]
     pause_probability: Option<f64>,
+    /// Free reaching and pauses command uniform random gripper openings (the generator
+    /// before binary gripper commands became the default).
+    #[arg(long)]
+    continuous_gripper: bool,
     /// Print a summary as one JSON object on the last line.
     #[arg(long)]
     json: bool,
@@ -50,6 +55,7 @@ pub fn play(args: &PlayArgs) -> Result<()> {
         seed: args.seed,
         reach_probability: args.reach_probability.unwrap_or(defaults.reach_probability),
         pause_probability: args.pause_probability.unwrap_or(defaults.pause_probability),
+        binary_gripper: !args.continuous_gripper,
         ..defaults
     };
     for (name, p) in [
@@ -176,9 +182,10 @@ enum TrainWhat {
         /// Architecture.
         #[arg(long, value_enum, default_value = "lmp")]
         arch: ArchArg,
-        /// Play data folder (from `belt play`).
-        #[arg(long)]
-        data: PathBuf,
+        /// Play data folders (from `belt play`, `belt corrections`), comma separated; their
+        /// episodes are pooled.
+        #[arg(long, value_delimiter = ',', required = true)]
+        data: Vec<PathBuf>,
         #[command(flatten)]
         common: TrainCommon,
     },
@@ -252,13 +259,18 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                 c.steps = steps.unwrap_or(c.steps);
             })?;
             let out = &common.out;
+            let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
+            let names = || {
+                data.iter()
+                    .map(|d| d.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            };
+            let play = PlayData::load_many(&dirs)
+                .with_context(|| format!("loading play data {}", names()))?;
             let report =
-                train_policy(&cfg, data, out, progress_bar(cfg.steps)).with_context(|| {
-                    format!(
-                        "training a policy on {} into {}",
-                        data.display(),
-                        out.display()
-                    )
+                train_on_data(&cfg, &play, out, progress_bar(cfg.steps)).with_context(|| {
+                    format!("training a policy on {} into {}", names(), out.display())
                 })?;
             common.report(&report, || {
                 format!(
@@ -394,6 +406,63 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
         println!(
             "{} rollouts, {} rows -> {}",
             report.rollouts,
+            report.rows,
+            args.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Arguments of `belt corrections`.
+#[derive(Debug, Args)]
+pub struct CorrectionsArgs {
+    /// Policy folder whose own states the teleoperator corrects.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Number of corrective episodes.
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// Largest number of policy steps before the scripted skill takes over.
+    #[arg(long, default_value_t = 96)]
+    max_policy_steps: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder (play.parquet + play.json, readable as play data).
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the report as one JSON object on the last line.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run `belt corrections`: corrective play from the policy's own states.
+pub fn corrections(args: &CorrectionsArgs) -> Result<()> {
+    let policy = Policy::load_for_layout(&args.policy, &layout_info())
+        .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
+    let bar = ProgressBar::new(args.episodes as u64);
+    bar.set_style(
+        ProgressStyle::with_template("corrections [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?
+            .progress_chars("=> "),
+    );
+    let cfg = CorrectionConfig {
+        seed: args.seed,
+        max_policy_steps: args.max_policy_steps,
+        ..CorrectionConfig::default()
+    };
+    let (_, report) = record_corrections(&policy, args.episodes, &cfg, &args.out, |done, _| {
+        bar.set_position(done as u64)
+    })
+    .with_context(|| format!("recording corrective play into {}", args.out.display()))?;
+    bar.finish_and_clear();
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let ok: u64 = report.per_task.values().map(|c| c.succeeded).sum();
+        println!(
+            "{} corrective episodes ({} accepted by their task's detector), {} rows -> {}",
+            report.episodes,
+            ok,
             report.rows,
             args.out.display()
         );

@@ -33,6 +33,8 @@ enum Command {
     Policy(learn::PolicyArgs),
     /// Collect policy rollouts (D_π) from play states towards play goals.
     Rollouts(learn::RolloutsArgs),
+    /// Record corrective play: the scripted skills take over from the policy's own states.
+    Corrections(learn::CorrectionsArgs),
     /// Evaluate a temporal distance classifier.
     Tdc(learn::TdcArgs),
     /// Check the learned task model.
@@ -82,6 +84,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => learn::train(&args),
         Command::Policy(args) => learn::policy(&args),
         Command::Rollouts(args) => learn::rollouts(&args),
+        Command::Corrections(args) => learn::corrections(&args),
         Command::Tdc(args) => learn::tdc(&args),
         Command::Goals(args) => plan::goals(&args),
         Command::Plan(args) => plan::plan(&args),

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use belt_core::{BoxError, Edge, PlanRng, Propagator};
 use belt_learn::dynamics::{ActionModel, DynamicsScratch, TaskModel};
-use belt_learn::{LayoutInfo, Policy, Scratch};
+use belt_learn::{Actor, LayoutInfo, Policy};
 use belt_playground::layout::OBS_DIM;
 
 use crate::planning::{LearnedEdges, ModelKind, PgState, PgTask};
@@ -61,7 +61,7 @@ pub struct ActionModelPropagator {
     model: ActionModel,
     policy: Arc<Policy>,
     scratch: DynamicsScratch,
-    policy_scratch: Scratch,
+    actor: Actor,
 }
 
 impl ActionModelPropagator {
@@ -71,7 +71,7 @@ impl ActionModelPropagator {
             model,
             policy,
             scratch: DynamicsScratch::default(),
-            policy_scratch: Scratch::default(),
+            actor: Actor::new(),
         }
     }
 }
@@ -91,15 +91,11 @@ impl Propagator<PgState, PgTask> for ActionModelPropagator {
         let mut next = vec![0f32; OBS_DIM];
         let mut action = vec![0f32; self.policy.action_dim()];
         let mut states = Vec::with_capacity(steps as usize);
+        // Every edge starts a new chunk: a task's rollout begins at its own start state.
+        self.actor.reset();
         for _ in 0..steps {
-            self.policy.act_into(
-                &x,
-                &task.goal,
-                &z,
-                rng,
-                &mut self.policy_scratch,
-                &mut action,
-            )?;
+            self.actor
+                .act(&self.policy, &x, &task.goal, &z, rng, &mut action)?;
             self.model
                 .predict_with(&x, &action, &mut self.scratch, &mut next)?;
             states.push(PgState::from_f32(&next)?);

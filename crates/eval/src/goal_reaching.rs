@@ -3,7 +3,7 @@
 //! judged by the task's detector.
 
 use crate::{EvalError, Result};
-use belt_learn::Policy;
+use belt_learn::{Actor, Policy};
 use belt_playground::detect::detect;
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
@@ -41,32 +41,6 @@ pub enum ActionMode {
     Sample,
     /// The mean of the most probable component, per action entry (no sampling noise).
     Greedy,
-}
-
-/// The greedy action from raw head parameters `[logits | means | log_scales]`: the most
-/// probable component's mean (one component for the whole action when `shared`, else one per
-/// entry).
-fn greedy_action(
-    params: &[f32],
-    k: usize,
-    shared: bool,
-    low: &[f32],
-    high: &[f32],
-    out: &mut [f32],
-) {
-    let ak = out.len() * k;
-    let lw = if shared { k } else { ak };
-    let argmax = |logits: &[f32]| {
-        (0..logits.len())
-            .max_by(|&a, &b| logits[a].total_cmp(&logits[b]))
-            .unwrap_or(0)
-    };
-    let shared_c = shared.then(|| argmax(&params[..k]));
-    for (j, o) in out.iter_mut().enumerate() {
-        let c = shared_c.unwrap_or_else(|| argmax(&params[j * k..(j + 1) * k]));
-        let mean = params[lw + j * k + c].clamp(-1.0, 1.0);
-        *o = low[j] + (mean + 1.0) * 0.5 * (high[j] - low[j]);
-    }
 }
 
 impl Default for GoalReachingConfig {
@@ -136,28 +110,16 @@ fn trial(
         let mut obs = to_f32(start.as_slice());
         let mut z = policy.sample_z(&obs, &goal, rng)?;
         let mut action = vec![0.0f32; policy.action_dim()];
-        let mut scratch = belt_learn::Scratch::default();
+        let mut actor = match cfg.action {
+            ActionMode::Sample => Actor::new(),
+            ActionMode::Greedy => Actor::greedy(),
+        };
         for t in 0..horizon {
             if t > 0 && cfg.replan_every > 0 && t.is_multiple_of(cfg.replan_every) {
                 z = policy.sample_z(&obs, &goal, rng)?;
+                actor.reset();
             }
-            match cfg.action {
-                ActionMode::Sample => {
-                    policy.act_into(&obs, &goal, &z, rng, &mut scratch, &mut action)?
-                }
-                ActionMode::Greedy => {
-                    let c = policy.config();
-                    let params = policy.head(&obs, &goal, &z)?;
-                    greedy_action(
-                        &params,
-                        c.dims.mixtures,
-                        c.dims.shared_mixture,
-                        &c.action_low,
-                        &c.action_high,
-                        &mut action,
-                    );
-                }
-            }
+            actor.act(policy, &obs, &goal, &z, rng, &mut action)?;
             let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
             let next = match env.step(&Action::from_slice(&a)?) {
                 Ok(o) => o,

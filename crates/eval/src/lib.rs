@@ -1,6 +1,8 @@
 //! `belt-eval`: what needs both the environment and the networks (DESIGN §2).
 //!
 //! - [`baselines`]: CEM in task space, single-goal LMP and the Chain-LMP oracle.
+//! - [`corrective`]: corrective play, the scripted skills taking over from the policy's own
+//!   states (DAgger-style data for the policy).
 //! - [`edges`]: task-model and action-model propagators.
 //! - [`evaluate`]: the Chain-4 evaluation: methods, resumable JSONL records, shards.
 //! - [`layout`]: the playground's layout and action bounds as `belt-learn` sees them.
@@ -15,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod baselines;
+pub mod corrective;
 pub mod edges;
 pub mod evaluate;
 pub mod goal_reaching;
@@ -27,3 +30,40 @@ pub mod rollouts;
 
 mod error;
 pub use error::{EvalError, Result};
+
+use belt_playground::Playground;
+use rayon::prelude::*;
+
+/// Simulates items `0..count` in batches of `batch` on rayon (one environment per worker
+/// task), hands each batch's results to `consume` in item order, and calls
+/// `progress(done, count)` after every batch. Item `k` must depend only on `k` (its own
+/// random stream and a full reset), so the output does not depend on the thread count.
+pub(crate) fn simulate_in_batches<T: Send>(
+    count: usize,
+    batch: usize,
+    item: impl Fn(&mut Playground, usize) -> Result<T> + Sync,
+    mut consume: impl FnMut(T) -> Result<()>,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<()> {
+    let batch = batch.max(1);
+    let workers = rayon::current_num_threads().max(1);
+    let mut done = 0;
+    while done < count {
+        let n = batch.min(count - done);
+        let per = n.div_ceil(workers * 4).max(1);
+        let ids: Vec<usize> = (done..done + n).collect();
+        let parts: Vec<Vec<T>> = ids
+            .par_chunks(per)
+            .map(|ks| -> Result<Vec<T>> {
+                let mut env = Playground::new()?;
+                ks.iter().map(|&k| item(&mut env, k)).collect()
+            })
+            .collect::<Result<_>>()?;
+        for t in parts.into_iter().flatten() {
+            consume(t)?;
+        }
+        done += n;
+        progress(done, count);
+    }
+    Ok(())
+}

@@ -21,7 +21,7 @@ use belt_core::{
     Belt, Edge, NearestL2, NodeId, Observation as CoreObservation, PlanRng, PlanStatus,
     PlannerConfig, Propagator, Selector, SelectorKind, TaskSampler, TdcCutoff, Uniform,
 };
-use belt_learn::{PlayData, Policy, RolloutData, Scratch, Tdc};
+use belt_learn::{Actor, PlayData, Policy, RolloutData, Tdc};
 use belt_playground::detect::ChainDetector;
 use belt_playground::layout::{OBS_DIM, Observation};
 use belt_playground::skills::start_pose_for;
@@ -613,9 +613,9 @@ pub fn run_policy(
     let mut obs: Vec<f32> = start.to_vec();
     let mut action = vec![0f32; policy.action_dim()];
     let mut a64 = vec![0f64; policy.action_dim()];
-    let mut scratch = Scratch::default();
+    let mut actor = Actor::new();
     for _ in 0..steps {
-        policy.act_into(&obs, goal, z, rng, &mut scratch, &mut action)?;
+        actor.act(policy, &obs, goal, z, rng, &mut action)?;
         for (d, &s) in a64.iter_mut().zip(&action) {
             *d = f64::from(s);
         }

@@ -22,9 +22,7 @@
 
 use std::path::Path;
 
-use belt_learn::{
-    LearnError, PlayData, Policy, RolloutInfo, RolloutSidecar, RolloutWriter, Scratch,
-};
+use belt_learn::{Actor, LearnError, PlayData, Policy, RolloutInfo, RolloutSidecar, RolloutWriter};
 use belt_playground::layout::{OBS_DIM, idx};
 use belt_playground::scene::{DOOR_TRAVEL, DRAWER_TRAVEL, EE_WORKSPACE, MAX_GRIPPER_OPENING};
 use belt_playground::skills::start_pose_for;
@@ -32,7 +30,6 @@ use belt_playground::symbolic::{self, SymState};
 use belt_playground::{Action, Playground, PlaygroundError, StartPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 
 use crate::{EvalError, Result};
 
@@ -253,10 +250,10 @@ fn one_rollout(
         states.extend_from_slice(&obs);
         let mut act = vec![0f32; a];
         let mut act64 = vec![0f64; a];
-        let mut scratch = Scratch::default();
+        let mut actor = Actor::new();
         let mut unstable = false;
         for _ in 0..horizon {
-            policy.act_into(&obs, &goal, &z, &mut rng, &mut scratch, &mut act)?;
+            actor.act(policy, &obs, &goal, &z, &mut rng, &mut act)?;
             for (d, v) in act64.iter_mut().zip(&act) {
                 *d = f64::from(*v);
             }
@@ -325,7 +322,7 @@ pub fn collect_rollouts_with(
     count: usize,
     cfg: &RolloutConfig,
     out_dir: &Path,
-    mut progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize),
 ) -> Result<RolloutReport> {
     let bad = |name: &'static str, value: String, accepted: &'static str| {
         Err(EvalError::Parameter {
@@ -402,31 +399,19 @@ pub fn collect_rollouts_with(
         fresh_starts: 0,
         unstable_redraws: 0,
     };
-    let batch = cfg.batch.max(1);
-    let workers = rayon::current_num_threads().max(1);
-    let mut done = 0;
-    while done < count {
-        let n = batch.min(count - done);
-        let per = n.div_ceil(workers * 4).max(1);
-        let ids: Vec<usize> = (done..done + n).collect();
-        let chunks: Vec<Vec<Rollout>> = ids
-            .par_chunks(per)
-            .map(|ks| -> Result<Vec<Rollout>> {
-                let mut env = Playground::new()?;
-                ks.iter()
-                    .map(|&k| one_rollout(&mut env, policy, &play, &starts, &cum, &resets, cfg, k))
-                    .collect()
-            })
-            .collect::<Result<_>>()?;
-        for r in chunks.into_iter().flatten() {
+    crate::simulate_in_batches(
+        count,
+        cfg.batch,
+        |env, k| one_rollout(env, policy, &play, &starts, &cum, &resets, cfg, k),
+        |r| {
             report.rows += u64::from(r.info.horizon) + 1;
             report.fresh_starts += usize::from(r.fresh);
             report.unstable_redraws += r.redraws;
             writer.push_rollout(r.info, &r.states, &r.actions)?;
-        }
-        done += n;
-        progress(done, count);
-    }
+            Ok(())
+        },
+        progress,
+    )?;
     writer.finish()?;
     report.rollouts = count;
     Ok(report)

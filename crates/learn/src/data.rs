@@ -483,6 +483,53 @@ impl PlayData {
         })
     }
 
+    /// Loads several play folders (e.g. play and corrective play) as one data set: their
+    /// episodes in folder order. The folders must share the state layout and the action
+    /// bounds; the result's sidecar is the first folder's with the rows, episodes and
+    /// durations summed and the data hashes joined by `+` (so a checkpoint names every file).
+    pub fn load_many(dirs: &[&Path]) -> Result<Self> {
+        let Some((first, rest)) = dirs.split_first() else {
+            return Err(LearnError::Config(
+                "no play data folder given: need at least one".into(),
+            ));
+        };
+        let mut all = Self::load(first)?;
+        for dir in rest {
+            let d = Self::load(dir)?;
+            let (m0, m) = (&all.sidecar.meta, &d.sidecar.meta);
+            if m.layout.hash != m0.layout.hash {
+                return Err(LearnError::LayoutMismatch {
+                    path: dir.to_path_buf(),
+                    expected: m0.layout.hash.clone(),
+                    actual: m.layout.hash.clone(),
+                });
+            }
+            if m.action_low != m0.action_low || m.action_high != m0.action_high {
+                return Err(LearnError::Config(format!(
+                    "{}: action bounds {:?}..{:?} differ from {}'s {:?}..{:?}; folders trained \
+                     together must share them",
+                    dir.display(),
+                    m.action_low,
+                    m.action_high,
+                    first.display(),
+                    m0.action_low,
+                    m0.action_high
+                )));
+            }
+            let offset = all.rows();
+            all.episodes
+                .extend(d.episodes.iter().map(|e| e.start + offset..e.end + offset));
+            all.states.extend_from_slice(&d.states);
+            all.actions.extend_from_slice(&d.actions);
+            let sc = &mut all.sidecar;
+            sc.rows += d.sidecar.rows;
+            sc.episodes += d.sidecar.episodes;
+            sc.duration_minutes += d.sidecar.duration_minutes;
+            sc.data_hash = format!("{}+{}", sc.data_hash, d.sidecar.data_hash);
+        }
+        Ok(all)
+    }
+
     /// Number of state entries.
     pub fn state_dim(&self) -> usize {
         self.sidecar.meta.layout.state_dim()

@@ -36,7 +36,7 @@ pub use dynamics::{
 };
 pub use error::{LearnError, Result};
 pub use model::{Arch, ModelDims};
-pub use policy::{Policy, Scratch};
+pub use policy::{Actor, Policy, Scratch};
 pub use relabel::{Window, WindowSampler, split_episodes};
 pub use tdc::{
     Tdc, TdcCheckReport, TdcCheckpointConfig, TdcConfig, TdcDims, TdcTrainReport, tdc_check,

@@ -58,6 +58,13 @@ pub struct ModelDims {
     /// field have per-entry components.
     #[serde(default)]
     pub shared_mixture: bool,
+    /// Actions predicted per decoder call (action chunking): the head describes the next
+    /// `chunk` actions jointly, each mixture component choosing them all at once (one
+    /// component per chunk when `shared_mixture`, else one per action entry for the whole
+    /// chunk), so a sampled chunk is temporally consistent. Checkpoints without the field
+    /// predict one action.
+    #[serde(default = "one")]
+    pub chunk: usize,
     /// Channels of the plan-recognition convolutions.
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions.
@@ -66,12 +73,21 @@ pub struct ModelDims {
     pub enc_convs: usize,
 }
 
+fn one() -> usize {
+    1
+}
+
 impl ModelDims {
     /// Width of the decoder's output: `[logits | means | log_scales]`, the logits
     /// `mixtures` wide when shared, `action_dim × mixtures` otherwise, means and log-scales
-    /// `action_dim × mixtures` each.
+    /// `chunk × action_dim × mixtures` each (step-major: entry `t·action_dim + j`).
     pub fn head_dim(&self) -> usize {
-        self.logit_dim() + 2 * self.action_dim * self.mixtures
+        self.logit_dim() + 2 * self.chunk_entries() * self.mixtures
+    }
+
+    /// Action entries one decoder call describes: `chunk × action_dim`.
+    pub fn chunk_entries(&self) -> usize {
+        self.chunk * self.action_dim
     }
 
     /// Width of the head's logits block.
@@ -101,6 +117,9 @@ impl ModelDims {
         }
         if self.bins < 2 {
             return bad("bins must be at least 2");
+        }
+        if self.chunk == 0 {
+            return bad("chunk (actions per decoder call) must be at least 1");
         }
         if self.arch == Arch::Lmp
             && (self.latent_dim == 0
@@ -290,7 +309,7 @@ pub(crate) struct Batch {
     pub(crate) x: Tensor,
     /// `[N, S]` decoder goals.
     pub(crate) g: Tensor,
-    /// `[N, A]` target actions in `[-1, 1]`.
+    /// `[N, C·A]` target action chunks in `[-1, 1]` (the next `C` actions, step-major).
     pub(crate) a: Tensor,
     /// LMP only: `[N]` window index of each decoder row.
     pub(crate) win: Option<Tensor>,
@@ -393,6 +412,7 @@ impl Model {
             self.dims.mixtures,
             self.dims.bins,
             self.dims.shared_mixture,
+            self.dims.chunk,
         )?;
         let total = match &kl {
             Some(kl) => (&nll + kl.affine(beta, 0.0)?)?,
@@ -439,27 +459,36 @@ fn softplus(x: &Tensor) -> Result<Tensor> {
 
 /// Mean negative log-likelihood per action entry of a mixture of discretised logistics.
 ///
-/// `out`: `[N, L + 2 A K]` as `[logits | means | log_scales]`, the logits `L = K` wide when
-/// `shared` (one component per action: the entries' log-likelihoods add up inside each
-/// component) and `L = A K` otherwise (one mixture per entry); `a`: `[N, A]` in `[-1, 1]`.
+/// `a`: `[N, C A]` in `[-1, 1]`, `C = chunk` actions of `A` entries each, step-major; `out`:
+/// `[N, L + 2 C A K]` as `[logits | means | log_scales]`. With `shared`, `L = K`: one component
+/// per row, the log-likelihoods of all its `C A` entries adding up inside each component.
+/// Otherwise `L = A K`: one mixture per action entry `j`, its component shared by the `C`
+/// steps of the chunk (for `C = 1`, one mixture per entry).
 pub(crate) fn modl_nll(
     out: &Tensor,
     a: &Tensor,
     k: usize,
     bins: usize,
     shared: bool,
+    chunk: usize,
 ) -> Result<Tensor> {
-    let (n, ad) = a.dims2()?;
-    let ak = ad * k;
-    let lw = if shared { k } else { ak };
-    let means = out.narrow(1, lw, ak)?.reshape((n, ad, k))?;
+    let (n, ce) = a.dims2()?;
+    if chunk == 0 || ce % chunk != 0 {
+        return Err(LearnError::Config(format!(
+            "action chunk width {ce} is not a multiple of chunk {chunk}"
+        )));
+    }
+    let ad = ce / chunk;
+    let ck = ce * k;
+    let lw = if shared { k } else { ad * k };
+    let means = out.narrow(1, lw, ck)?.reshape((n, ce, k))?;
     let log_s = out
-        .narrow(1, lw + ak, ak)?
-        .reshape((n, ad, k))?
+        .narrow(1, lw + ck, ck)?
+        .reshape((n, ce, k))?
         .maximum(LOG_SCALE_MIN)?;
     let x = a
-        .reshape((n, ad, 1))?
-        .broadcast_as((n, ad, k))?
+        .reshape((n, ce, 1))?
+        .broadcast_as((n, ce, k))?
         .contiguous()?;
     let half_bin = 1.0 / (bins as f64 - 1.0);
     let centered = (&x - &means)?;
@@ -480,12 +509,18 @@ pub(crate) fn modl_nll(
     if shared {
         let log_w = candle_nn::ops::log_softmax(&out.narrow(1, 0, k)?, D::Minus1)?;
         let ll = (lp.sum(1)? + log_w)?.log_sum_exp(D::Minus1)?;
-        Ok(ll.mean_all()?.affine(-1.0 / ad as f64, 0.0)?)
+        Ok(ll.mean_all()?.affine(-1.0 / ce as f64, 0.0)?)
     } else {
-        let logits = out.narrow(1, 0, ak)?.reshape((n, ad, k))?;
+        let logits = out.narrow(1, 0, ad * k)?.reshape((n, ad, k))?;
         let log_w = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
-        let ll = (lp + log_w)?.log_sum_exp(D::Minus1)?;
-        Ok(ll.mean_all()?.neg()?)
+        // [N, C, A, K] summed over the chunk's steps: one component per entry for the chunk.
+        let per_entry = if chunk == 1 {
+            lp
+        } else {
+            lp.reshape((n, chunk, ad, k))?.sum(1)?
+        };
+        let ll = (per_entry + log_w)?.log_sum_exp(D::Minus1)?;
+        Ok(ll.mean_all()?.affine(-1.0 / chunk as f64, 0.0)?)
     }
 }
 
@@ -514,15 +549,62 @@ mod tests {
         let x = Tensor::from_vec(acts, (n, a), &dev).unwrap();
         let shared = Tensor::from_vec(row(1), (n, 1 + 2 * a), &dev).unwrap();
         let per = Tensor::from_vec(row(a), (n, 3 * a), &dev).unwrap();
-        let ls: f32 = modl_nll(&shared, &x, 1, 256, true)
+        let ls: f32 = modl_nll(&shared, &x, 1, 256, true, 1)
             .unwrap()
             .to_scalar()
             .unwrap();
-        let lp: f32 = modl_nll(&per, &x, 1, 256, false)
+        let lp: f32 = modl_nll(&per, &x, 1, 256, false, 1)
             .unwrap()
             .to_scalar()
             .unwrap();
         assert!((ls - lp).abs() < 1e-5, "{ls} vs {lp}");
         assert!(ls.is_finite() && ls > -10.0);
+    }
+
+    /// With one component a chunk of 2 actions is the same distribution as its 2 actions
+    /// apart: chunked NLL (shared or per entry) = one-step NLL over the split rows.
+    #[test]
+    fn a_chunk_with_one_component_is_its_steps_apart() {
+        let dev = Device::Cpu;
+        let (n, a, c) = (3, 2, 2);
+        let ce = a * c;
+        let means: Vec<f32> = (0..n * ce).map(|i| (i as f32 * 0.53).sin() * 0.7).collect();
+        let log_s: Vec<f32> = (0..n * ce).map(|i| -2.5 + 0.05 * i as f32).collect();
+        let acts: Vec<f32> = (0..n * ce).map(|i| (i as f32 * 0.29).cos() * 0.8).collect();
+        let chunk_row = |logits: usize| -> Vec<f32> {
+            (0..n)
+                .flat_map(|r| {
+                    let mut v = vec![0.1f32; logits];
+                    v.extend_from_slice(&means[r * ce..(r + 1) * ce]);
+                    v.extend_from_slice(&log_s[r * ce..(r + 1) * ce]);
+                    v
+                })
+                .collect()
+        };
+        let step_rows: Vec<f32> = (0..n * c)
+            .flat_map(|r| {
+                let mut v = vec![0.1f32; a];
+                v.extend_from_slice(&means[r * a..(r + 1) * a]);
+                v.extend_from_slice(&log_s[r * a..(r + 1) * a]);
+                v
+            })
+            .collect();
+        let nll = |out: Vec<f32>, rows: usize, width: usize, x: (usize, usize), sh, ch| -> f32 {
+            let out = Tensor::from_vec(out, (rows, width), &dev).unwrap();
+            let x = Tensor::from_vec(acts.clone(), x, &dev).unwrap();
+            modl_nll(&out, &x, 1, 256, sh, ch)
+                .unwrap()
+                .to_scalar()
+                .unwrap()
+        };
+        let steps = nll(step_rows, n * c, 3 * a, (n * c, a), false, 1);
+        let shared = nll(chunk_row(1), n, 1 + 2 * ce, (n, ce), true, c);
+        let per = nll(chunk_row(a), n, a + 2 * ce, (n, ce), false, c);
+        assert!((steps - shared).abs() < 1e-5, "{steps} vs {shared}");
+        assert!((steps - per).abs() < 1e-5, "{steps} vs {per}");
+        // A width that is not a whole number of chunks is an error, not a panic.
+        let out = Tensor::zeros((n, 1 + 2 * ce), DType::F32, &dev).unwrap();
+        let x = Tensor::zeros((n, 3), DType::F32, &dev).unwrap();
+        assert!(modl_nll(&out, &x, 1, 256, true, 2).is_err());
     }
 }

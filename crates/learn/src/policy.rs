@@ -96,6 +96,86 @@ pub struct Scratch {
     input: Vec<f32>,
     a: Vec<f32>,
     b: Vec<f32>,
+    chunk: Vec<f32>,
+}
+
+/// Runs a policy step by step, playing each sampled action chunk to its end before the
+/// policy is asked again (for a policy without chunking, every step asks it).
+///
+/// Call [`Actor::reset`] whenever the goal or the latent plan changes, or a new rollout
+/// begins, so no action of an old chunk is played.
+#[derive(Clone, Debug, Default)]
+pub struct Actor {
+    scratch: Scratch,
+    queue: Vec<f32>,
+    next: usize,
+    greedy: bool,
+}
+
+impl Actor {
+    /// An actor with no pending actions that samples the policy's action distribution.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// An actor that plays the most probable mixture component's mean of every action entry
+    /// instead of sampling (a diagnostic; Learning from Play samples).
+    pub fn greedy() -> Self {
+        Self {
+            greedy: true,
+            ..Self::default()
+        }
+    }
+
+    /// Drops the rest of the current chunk: the next [`Actor::act`] asks the policy.
+    pub fn reset(&mut self) {
+        self.queue.clear();
+        self.next = 0;
+    }
+
+    /// Actions of the current chunk not played yet.
+    pub fn pending(&self, policy: &Policy) -> usize {
+        (self.queue.len() - self.next) / policy.action_dim().max(1)
+    }
+
+    /// The action for this step: the next one of the pending chunk, else the first of a new
+    /// chunk sampled at `state`.
+    pub fn act(
+        &mut self,
+        policy: &Policy,
+        state: &[f32],
+        goal: &[f32],
+        z: &[f32],
+        rng: &mut impl Rng,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let a = policy.action_dim();
+        policy.check("action output", out.len(), a)?;
+        if self.next >= self.queue.len() {
+            self.queue.resize(policy.config.dims.chunk_entries(), 0.0);
+            if let Err(e) = policy.chunk_into(
+                state,
+                goal,
+                z,
+                rng,
+                &mut self.scratch,
+                &mut self.queue,
+                self.greedy,
+            ) {
+                self.reset();
+                return Err(e);
+            }
+            self.next = 0;
+        }
+        if self.next + a > self.queue.len() {
+            // A queue from a policy of another shape: start over.
+            self.reset();
+            return self.act(policy, state, goal, z, rng, out);
+        }
+        out.copy_from_slice(&self.queue[self.next..self.next + a]);
+        self.next += a;
+        Ok(())
+    }
 }
 
 /// A trained policy for inference: `act(state, goal, z, rng)`.
@@ -274,6 +354,8 @@ impl Policy {
     }
 
     /// [`Policy::act`] writing into `out`, with reusable buffers (no allocation once warm).
+    /// A chunked policy ([`Policy::chunk`] > 1) samples a whole chunk here and returns its
+    /// first action; [`Actor`] plays the rest of the chunk before asking again.
     pub fn act_into(
         &self,
         state: &[f32],
@@ -284,8 +366,50 @@ impl Policy {
         out: &mut [f32],
     ) -> Result<()> {
         self.check("action output", out.len(), self.action_dim())?;
-        self.head_into(state, goal, z, scratch)?;
+        let mut chunk = std::mem::take(&mut scratch.chunk);
+        chunk.resize(self.config.dims.chunk_entries(), 0.0);
+        let r = self.act_chunk_into(state, goal, z, rng, scratch, &mut chunk);
+        out.copy_from_slice(&chunk[..self.action_dim()]);
+        scratch.chunk = chunk;
+        r
+    }
+
+    /// Actions one decoder call predicts (1 unless the policy was trained with action
+    /// chunking).
+    pub fn chunk(&self) -> usize {
+        self.config.dims.chunk
+    }
+
+    /// Samples the next [`Policy::chunk`] actions at once (step-major, `chunk × action_dim`
+    /// entries) for one state, goal and latent plan.
+    pub fn act_chunk_into(
+        &self,
+        state: &[f32],
+        goal: &[f32],
+        z: &[f32],
+        rng: &mut impl Rng,
+        scratch: &mut Scratch,
+        out: &mut [f32],
+    ) -> Result<()> {
+        self.chunk_into(state, goal, z, rng, scratch, out, false)
+    }
+
+    /// [`Policy::act_chunk_into`], or with `greedy` the most probable component's mean per
+    /// entry (no sampling).
+    #[allow(clippy::too_many_arguments)]
+    fn chunk_into(
+        &self,
+        state: &[f32],
+        goal: &[f32],
+        z: &[f32],
+        rng: &mut impl Rng,
+        scratch: &mut Scratch,
+        out: &mut [f32],
+        greedy: bool,
+    ) -> Result<()> {
         let d = &self.config.dims;
+        self.check("action chunk output", out.len(), d.chunk_entries())?;
+        self.head_into(state, goal, z, scratch)?;
         let params = if self.decoder.layers.len() % 2 == 1 {
             &scratch.a[..d.head_dim()]
         } else {
@@ -299,6 +423,7 @@ impl Policy {
             d.shared_mixture,
             &self.config.action_low,
             &self.config.action_high,
+            greedy,
             rng,
             out,
         );
@@ -414,7 +539,10 @@ pub(crate) fn read_f32(
         .collect())
 }
 
-/// Samples one action from MODL parameters and maps it from `[-1, 1]` to the bounds.
+/// Samples one action chunk (`out.len() / a` actions of `a` entries, step-major) from MODL
+/// parameters and maps it from `[-1, 1]` to the bounds: one component for the whole chunk
+/// when `shared`, else one per action entry, drawn once and kept for every step. With
+/// `greedy`, the most probable component and its mean (nothing is drawn from `rng`).
 #[allow(clippy::too_many_arguments)]
 fn sample_modl(
     params: &[f32],
@@ -424,22 +552,69 @@ fn sample_modl(
     shared: bool,
     low: &[f32],
     high: &[f32],
+    greedy: bool,
     rng: &mut impl Rng,
     out: &mut [f32],
 ) {
-    let ak = a * k;
-    let lw = if shared { k } else { ak };
+    if greedy {
+        return greedy_modl(params, a, k, shared, low, high, out);
+    }
+    let ce = out.len();
+    let ck = ce * k;
+    let lw = if shared { k } else { a * k };
     let levels = (bins - 1) as f32;
     let shared_c = shared.then(|| sample_component(&params[..k], rng));
-    for j in 0..a {
-        let c = shared_c.unwrap_or_else(|| sample_component(&params[j * k..(j + 1) * k], rng));
-        let mean = params[lw + j * k + c];
-        let log_s = params[lw + ak + j * k + c].max(LOG_SCALE_MIN);
+    // A chunk draws each entry's component once up front; one action draws it as it comes.
+    let per_entry: Vec<usize> = if !shared && ce > a {
+        (0..a)
+            .map(|j| sample_component(&params[j * k..(j + 1) * k], rng))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    for e in 0..ce {
+        let j = e % a;
+        let c = match shared_c {
+            Some(c) => c,
+            None if per_entry.is_empty() => sample_component(&params[j * k..(j + 1) * k], rng),
+            None => per_entry[j],
+        };
+        let mean = params[lw + e * k + c];
+        let log_s = params[lw + ck + e * k + c].max(LOG_SCALE_MIN);
         let v: f32 = rng.random_range(1e-5..1.0 - 1e-5);
         let x = (mean + log_s.exp() * (v.ln() - (1.0 - v).ln())).clamp(-1.0, 1.0);
         // Snap to the head's quantisation grid.
         let q = ((x + 1.0) * 0.5 * levels).round() / levels;
-        out[j] = low[j] + q * (high[j] - low[j]);
+        out[e] = low[j] + q * (high[j] - low[j]);
+    }
+}
+
+/// The greedy chunk: per entry, the mean of the most probable component (one component for
+/// the chunk when `shared`, else one per action entry).
+fn greedy_modl(
+    params: &[f32],
+    a: usize,
+    k: usize,
+    shared: bool,
+    low: &[f32],
+    high: &[f32],
+    out: &mut [f32],
+) {
+    let lw = if shared { k } else { a * k };
+    let argmax = |logits: &[f32]| {
+        (0..logits.len())
+            .max_by(|&x, &y| logits[x].total_cmp(&logits[y]))
+            .unwrap_or(0)
+    };
+    for (e, o) in out.iter_mut().enumerate() {
+        let j = e % a;
+        let c = if shared {
+            argmax(&params[..k])
+        } else {
+            argmax(&params[j * k..(j + 1) * k])
+        };
+        let mean = params[lw + e * k + c].clamp(-1.0, 1.0);
+        *o = low[j] + (mean + 1.0) * 0.5 * (high[j] - low[j]);
     }
 }
 
@@ -474,9 +649,10 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         synthetic::write_reaching_play(&tmp.path().join("d"), 4, 40, 10, 2).unwrap();
         let data = PlayData::load(tmp.path().join("d")).unwrap();
-        for arch in [Arch::Gcbc, Arch::Lmp] {
+        for (arch, chunk) in [(Arch::Gcbc, 1), (Arch::Lmp, 1), (Arch::Gcbc, 3)] {
             let cfg = TrainConfig {
                 arch,
+                chunk,
                 hidden: 24,
                 latent_dim: 3,
                 enc_channels: 8,
@@ -486,7 +662,7 @@ mod tests {
                 steps: 3,
                 ..TrainConfig::default()
             };
-            let out = tmp.path().join(format!("{arch:?}"));
+            let out = tmp.path().join(format!("{arch:?}-{chunk}"));
             let rep = train_on_data(&cfg, &data, &out, |_| ControlFlow::Continue(())).unwrap();
             let policy = Policy::load(&rep.policy_dir).unwrap();
             let map = checkpoint::load_tensors(&rep.policy_dir.join(WEIGHTS_FILE)).unwrap();
@@ -558,13 +734,15 @@ mod tests {
         let mut out = vec![0f32; a];
         let mut mixed = 0;
         for _ in 0..200 {
-            sample_modl(&shared, a, k, 256, true, &low, &high, &mut rng, &mut out);
+            sample_modl(
+                &shared, a, k, 256, true, &low, &high, false, &mut rng, &mut out,
+            );
             assert!(
                 out.iter().all(|&v| v < 0.0) || out.iter().all(|&v| v > 0.0),
                 "{out:?}"
             );
             sample_modl(
-                &per_entry, a, k, 256, false, &low, &high, &mut rng, &mut out,
+                &per_entry, a, k, 256, false, &low, &high, false, &mut rng, &mut out,
             );
             mixed += usize::from(!(out.iter().all(|&v| v < 0.0) || out.iter().all(|&v| v > 0.0)));
         }

@@ -45,6 +45,9 @@ pub struct TrainConfig {
     /// One mixture component per action, shared by its entries (see
     /// [`ModelDims::shared_mixture`]).
     pub shared_mixture: bool,
+    /// Actions per decoder call (action chunking, see [`ModelDims::chunk`]); 1 predicts one
+    /// action per step.
+    pub chunk: usize,
     /// Channels of the plan-recognition convolutions (LMP).
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions (LMP).
@@ -99,6 +102,7 @@ impl Default for TrainConfig {
             mixtures: 5,
             bins: 256,
             shared_mixture: false,
+            chunk: 1,
             enc_channels: 128,
             enc_kernel: 5,
             enc_convs: 2,
@@ -140,6 +144,7 @@ impl TrainConfig {
             mixtures: self.mixtures,
             bins: self.bins,
             shared_mixture: self.shared_mixture,
+            chunk: self.chunk,
             enc_channels: self.enc_channels,
             enc_kernel: self.enc_kernel,
             enc_convs: self.enc_convs,
@@ -163,6 +168,12 @@ impl TrainConfig {
         let bad = |m: String| Err(LearnError::Config(m));
         if self.batch == 0 || self.steps_per_window == 0 {
             return bad("batch and steps_per_window must be positive".into());
+        }
+        if self.chunk == 0 || self.chunk >= self.window_min {
+            return bad(format!(
+                "chunk must be in 1..window_min ({}), got {}",
+                self.window_min, self.chunk
+            ));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad(format!("lr must be positive, got {}", self.lr));
@@ -441,6 +452,7 @@ struct Batcher<'a> {
     arch: Arch,
     latent: usize,
     steps_per_window: usize,
+    chunk: usize,
     device: &'a Device,
 }
 
@@ -450,19 +462,23 @@ impl Batcher<'_> {
         let n = windows.len() * self.steps_per_window;
         let mut x = Vec::with_capacity(n * s);
         let mut g = Vec::with_capacity(n * s);
-        let mut act = Vec::with_capacity(n * a);
+        let ca = self.chunk * a;
+        let mut act = Vec::with_capacity(n * ca);
         let mut win = Vec::with_capacity(n);
         let mut goal = Vec::with_capacity(s);
         for (b, w) in windows.iter().enumerate() {
             goal.clear();
             self.norm.apply(self.data.state(w.goal_row()), &mut goal);
             for _ in 0..self.steps_per_window {
-                // The goal row's own action says nothing about reaching the goal: skip it.
-                let t = rng.random_range(0..w.len - 1);
+                // The goal row's own action says nothing about reaching the goal: a chunk ends
+                // before it.
+                let t = rng.random_range(0..w.len - self.chunk);
                 let r = w.start + t;
                 self.norm.apply(self.data.state(r), &mut x);
                 g.extend_from_slice(&goal);
-                self.scale.to_unit(self.data.action(r), &mut act);
+                for c in 0..self.chunk {
+                    self.scale.to_unit(self.data.action(r + c), &mut act);
+                }
                 win.push(b as u32);
             }
         }
@@ -470,7 +486,7 @@ impl Batcher<'_> {
         let mut batch = Batch {
             x: Tensor::from_vec(x, (n, s), dev)?,
             g: Tensor::from_vec(g, (n, s), dev)?,
-            a: Tensor::from_vec(act, (n, a), dev)?,
+            a: Tensor::from_vec(act, (n, ca), dev)?,
             win: None,
             windows: None,
             prior_in: None,
@@ -687,6 +703,7 @@ pub fn train_on_data(
         arch: cfg.arch,
         latent: dims.z_dim(),
         steps_per_window: cfg.steps_per_window,
+        chunk: cfg.chunk,
         device: &device,
     };
     let val_batches: Vec<Batch> = match &val_sampler {

@@ -7,7 +7,9 @@ use std::path::Path;
 use belt_learn::checkpoint::{CONFIG_FILE, WEIGHTS_FILE};
 use belt_learn::synthetic;
 use belt_learn::train::{CHECKPOINTS_DIR, LOSSES_CSV};
-use belt_learn::{Arch, LayoutInfo, LearnError, PlayData, Policy, TrainConfig, train_on_data};
+use belt_learn::{
+    Actor, Arch, LayoutInfo, LearnError, PlayData, Policy, TrainConfig, train_on_data,
+};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 
@@ -93,6 +95,79 @@ fn gcbc_learns_and_plain_policy_moves_toward_the_goal() {
     let mut single = policy.act(&state, &goal, &[], &mut r2).unwrap();
     single.extend(policy.act(&state, &goal, &[], &mut r2).unwrap());
     assert_eq!(batch, single);
+}
+
+/// Action chunking: the head predicts 4 actions at once; the learned chunk heads for the goal
+/// at every one of its steps, and an [`Actor`] plays a chunk to its end before asking again.
+#[test]
+fn chunked_gcbc_learns_and_the_actor_plays_whole_chunks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy_data(&tmp.path().join("data"));
+    for shared in [true, false] {
+        let out = tmp.path().join(format!("run-{shared}"));
+        let cfg = TrainConfig {
+            chunk: 4,
+            shared_mixture: shared,
+            ..tiny(Arch::Gcbc, 300)
+        };
+        let report = train_on_data(&cfg, &data, &out, go()).unwrap();
+        let val = csv_val_losses(&out);
+        assert!(
+            val[val.len() - 1] < val[0] - 0.5,
+            "shared {shared}: {val:?}"
+        );
+        let policy = Policy::load(&report.policy_dir).unwrap();
+        assert_eq!(policy.chunk(), 4);
+        let (state, goal) = ([0.0, 0.0, 0.0, 1.0], [0.4, 0.0, 0.0, 1.0]);
+        let a = policy.action_dim();
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut scratch = belt_learn::Scratch::default();
+        let mut chunk = vec![0f32; 4 * a];
+        let mut mean_dx = [0f32; 4];
+        for _ in 0..200 {
+            policy
+                .act_chunk_into(&state, &goal, &[], &mut rng, &mut scratch, &mut chunk)
+                .unwrap();
+            for t in 0..4 {
+                mean_dx[t] += chunk[t * a] / 200.0;
+            }
+        }
+        assert!(
+            mean_dx.iter().all(|&dx| dx > 0.02),
+            "shared {shared}: mean dx per chunk step {mean_dx:?}"
+        );
+        // The actor returns the 4 actions of one chunk, then samples the next at the state it
+        // is given then; the same seed gives the same chunk as a direct call.
+        let mut r1 = ChaCha8Rng::seed_from_u64(9);
+        let mut r2 = ChaCha8Rng::seed_from_u64(9);
+        policy
+            .act_chunk_into(&state, &goal, &[], &mut r1, &mut scratch, &mut chunk)
+            .unwrap();
+        let mut actor = Actor::new();
+        let mut step = vec![0f32; a];
+        for t in 0..4 {
+            // Other states mid-chunk do not change the chunk being played.
+            let s = [0.1 * t as f32, 0.0, 0.0, 1.0];
+            actor
+                .act(&policy, &s, &goal, &[], &mut r2, &mut step)
+                .unwrap();
+            assert_eq!(step, chunk[t * a..(t + 1) * a], "step {t}");
+        }
+        assert_eq!(actor.pending(&policy), 0);
+        actor
+            .act(&policy, &state, &goal, &[], &mut r2, &mut step)
+            .unwrap();
+        assert_eq!(actor.pending(&policy), 3);
+        actor.reset();
+        assert_eq!(actor.pending(&policy), 0);
+    }
+    // A chunk as long as the shortest window is refused with the accepted range.
+    let bad = TrainConfig {
+        chunk: 8,
+        ..tiny(Arch::Gcbc, 10)
+    };
+    let err = train_on_data(&bad, &data, &tmp.path().join("bad"), go()).unwrap_err();
+    assert!(err.to_string().contains("chunk"), "{err}");
 }
 
 #[test]

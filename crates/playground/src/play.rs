@@ -47,6 +47,13 @@ pub struct PlayConfig {
     pub action_noise: f64,
     /// Step budget of one skill attempt.
     pub max_skill_steps: usize,
+    /// Free reaching and pauses command the gripper fully open or fully shut (as the skills
+    /// do, and as a teleoperator's gripper button does) instead of a uniform random opening.
+    /// A policy imitating uniform openings samples half-open grippers that the skills never
+    /// show, and then has no data for what to do (docs/policy.md). Records made before this
+    /// setting existed used uniform openings.
+    #[serde(default)]
+    pub binary_gripper: bool,
 }
 
 impl Default for PlayConfig {
@@ -58,6 +65,7 @@ impl Default for PlayConfig {
             pause_probability: 0.1,
             action_noise: 0.15,
             max_skill_steps: DEFAULT_MAX_STEPS,
+            binary_gripper: true,
         }
     }
 }
@@ -341,7 +349,7 @@ impl PlayGenerator {
         if r < c.pause_probability || (tasks.is_empty() && r < 0.5) {
             stats.pauses += 1;
             let n = self.rng.random_range(10..60usize).min(left);
-            let grip = self.rng.random_range(-1.0..1.0);
+            let grip = self.gripper_command();
             for _ in 0..n {
                 let a = Action {
                     dpos: std::array::from_fn(|_| self.jitter()),
@@ -398,6 +406,16 @@ impl PlayGenerator {
         }
     }
 
+    /// A random gripper command for reaching and pauses: +-1 with [`PlayConfig::binary_gripper`],
+    /// else uniform in [-1, 1].
+    fn gripper_command(&mut self) -> f64 {
+        if self.config.binary_gripper {
+            if self.rng.random_bool(0.5) { 1.0 } else { -1.0 }
+        } else {
+            self.rng.random_range(-1.0..1.0)
+        }
+    }
+
     /// Free reaching: to a random point over the desk, drawer or shelf front, with a random
     /// yaw and gripper command, at a random speed.
     fn reach(
@@ -413,7 +431,7 @@ impl PlayGenerator {
             self.rng.random_range(0.03..0.35),
         ];
         let yaw = self.rng.random_range(-2.5..2.5);
-        let grip = self.rng.random_range(-1.0..1.0);
+        let grip = self.gripper_command();
         let speed = self.rng.random_range(0.3..1.0);
         let n = self.rng.random_range(20..120usize).min(left);
         for _ in 0..n {

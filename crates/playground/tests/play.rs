@@ -122,3 +122,31 @@ fn play_throughput_and_stats() {
         println!("{:<18} {:>4}/{:<4}", task.name(), c.succeeded, c.attempted);
     }
 }
+
+/// Binary gripper commands (the default): free reaching and pauses command the gripper fully
+/// open or shut, so the stream holds only a handful of distinct gripper commands (the two
+/// extremes and the sweeps' spreads to the block's width); uniform commands give hundreds.
+#[test]
+fn binary_gripper_commands_leave_no_half_open_reaches() {
+    let distinct = |binary_gripper: bool| {
+        let config = PlayConfig {
+            binary_gripper,
+            reach_probability: 0.5,
+            pause_probability: 0.3,
+            ..short_episodes(5)
+        };
+        let mut generator = PlayGenerator::new(config).expect("generator");
+        let mut values = std::collections::BTreeSet::new();
+        generator
+            .run(4_000, |s| {
+                values.insert(s.action.gripper.to_bits());
+                Ok(())
+            })
+            .expect("run");
+        values.len()
+    };
+    let binary = distinct(true);
+    let uniform = distinct(false);
+    assert!(binary <= 8, "{binary} distinct gripper commands");
+    assert!(uniform > 20, "{uniform} distinct gripper commands");
+}
