@@ -171,6 +171,10 @@ pub struct EvalRecord {
     pub cost: Option<u64>,
     /// Tree nodes (BELT) or edge rollouts (CEM).
     pub search_size: Option<usize>,
+    /// Weights hash of the policy that produced the record (absent in records written before
+    /// the field existed). A rerun into the same file must use the same policy.
+    #[serde(default)]
+    pub policy: Option<String>,
 }
 
 fn chain4() -> usize {
@@ -234,6 +238,7 @@ pub fn run_one(
         plan_seconds: None,
         cost: None,
         search_size: None,
+        policy: Some(models.policy.config().weights_hash.clone()),
     };
     let policy = &models.policy;
     match *method {
@@ -363,7 +368,19 @@ pub fn run_eval(
     }
     let done: BTreeSet<(String, usize, usize)> = if out.exists() {
         trim_partial_line(out)?;
-        read_records(&[out])?
+        let records = read_records(&[out])?;
+        let hash = &models.policy.config().weights_hash;
+        if let Some(r) = records.iter().find(|r| r.policy.as_ref() != Some(hash)) {
+            return Err(EvalError::Format {
+                path: out.to_path_buf(),
+                reason: format!(
+                    "its results come from another policy (weights hash {}, this run's {hash}); \
+                     resuming would mix models: give another --out or remove the file",
+                    r.policy.as_deref().unwrap_or("not recorded")
+                ),
+            });
+        }
+        records
             .into_iter()
             .map(|r| (r.method, r.length, r.chain_index))
             .collect()

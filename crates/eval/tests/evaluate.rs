@@ -156,6 +156,19 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     // A third run does nothing.
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.ran), (6, 0));
+    // Records of another policy are not resumed into: a clear error, the file untouched.
+    let other = text.replace(
+        &format!("\"policy\":\"{}\"", m.policy.config().weights_hash),
+        "\"policy\":\"0000000000000000\"",
+    );
+    assert_ne!(other, text, "records carry the policy's weights hash");
+    let stale = dir.path().join("stale.jsonl");
+    std::fs::write(&stale, &other).unwrap();
+    let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &stale, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("another policy"), "{e}");
+    assert_eq!(std::fs::read_to_string(&stale).unwrap(), other);
     // Shards partition the chains.
     let a = dir.path().join("a.jsonl");
     let b = dir.path().join("b.jsonl");

@@ -17,6 +17,10 @@ const S: usize = 23;
 const A: usize = 5;
 
 fn trained(arch: Arch, root: &std::path::Path) -> Policy {
+    trained_chunked(arch, 1, root)
+}
+
+fn trained_chunked(arch: Arch, chunk: usize, root: &std::path::Path) -> Policy {
     let data = root.join("data");
     if !data.join("play.json").exists() {
         let meta = PlayMeta {
@@ -46,11 +50,12 @@ fn trained(arch: Arch, root: &std::path::Path) -> Policy {
     }
     let cfg = TrainConfig {
         arch,
+        chunk,
         steps: 1,
         batch: 4,
         ..TrainConfig::default()
     };
-    let out = root.join(format!("{arch:?}"));
+    let out = root.join(format!("{arch:?}-{chunk}"));
     let rep = train_policy(&cfg, &data, &out, |_| ControlFlow::Continue(())).unwrap();
     Policy::load(rep.policy_dir).unwrap()
 }
@@ -98,5 +103,27 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// The control loop's cost per step through an [`belt_learn::Actor`]: every step asks an
+/// unchunked policy, a chunk-8 policy (shared mixture) once per 8 steps.
+fn bench_actor(c: &mut Criterion) {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let state: Vec<f32> = (0..S).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let goal: Vec<f32> = (0..S).map(|_| rng.random_range(-1.0..1.0)).collect();
+    for chunk in [1, 8] {
+        let policy = trained_chunked(Arch::Gcbc, chunk, tmp.path());
+        let mut actor = belt_learn::Actor::new();
+        let mut out = vec![0f32; A];
+        c.bench_function(&format!("Gcbc/actor step (chunk {chunk})"), |b| {
+            b.iter(|| {
+                actor
+                    .act(&policy, black_box(&state), &goal, &[], &mut rng, &mut out)
+                    .unwrap();
+                black_box(&out);
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench, bench_actor);
 criterion_main!(benches);
