@@ -68,6 +68,9 @@ pub struct TrainConfig {
     pub steps: usize,
     /// Adam learning rate.
     pub lr: f64,
+    /// Cosine decay of the learning rate from `lr` at step 0 to this at the last step
+    /// (`steps`); `None` keeps `lr` throughout.
+    pub lr_final: Option<f64>,
     /// Clip the global gradient norm to this (0 = off).
     pub grad_clip: f64,
     /// Fraction of episodes held out for validation.
@@ -113,6 +116,7 @@ impl Default for TrainConfig {
             steps_per_window: 8,
             steps: 20_000,
             lr: 1e-3,
+            lr_final: None,
             grad_clip: 1.0,
             val_fraction: 0.1,
             val_batches: 8,
@@ -177,6 +181,14 @@ impl TrainConfig {
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad(format!("lr must be positive, got {}", self.lr));
+        }
+        if let Some(f) = self.lr_final
+            && !(f >= 0.0 && f <= self.lr)
+        {
+            return bad(format!(
+                "lr_final must be in [0, lr = {}], got {f}",
+                self.lr
+            ));
         }
         if !(self.beta >= 0.0 && self.beta.is_finite()) {
             return bad(format!("beta must be >= 0, got {}", self.beta));
@@ -522,6 +534,18 @@ impl Batcher<'_> {
     }
 }
 
+/// The learning rate of optimiser step `step` (0-based): `lr`, or its cosine decay to
+/// `lr_final` over `steps`.
+fn lr_at(cfg: &TrainConfig, step: usize) -> f64 {
+    match cfg.lr_final {
+        None => cfg.lr,
+        Some(f) => {
+            let frac = step as f64 / cfg.steps.max(1) as f64;
+            f + 0.5 * (cfg.lr - f) * (1.0 + (std::f64::consts::PI * frac).cos())
+        }
+    }
+}
+
 pub(crate) fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(step as u64 + 1);
@@ -769,6 +793,7 @@ pub fn train_on_data(
             });
         }
         let grads = loss.total.backward()?;
+        adam.lr = lr_at(cfg, step);
         adam.step(&model.params.vars, &grads, cfg.grad_clip)?;
         step += 1;
         acc.0 += f64::from(value);
@@ -907,5 +932,35 @@ pub fn progress_bar(steps: usize) -> impl FnMut(&TrainProgress) -> ControlFlow<(
             bar.finish();
         }
         ControlFlow::Continue(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cosine schedule starts at `lr`, is halfway at half the steps, ends at `lr_final`
+    /// and never rises; without `lr_final` the rate is constant. A final rate above `lr` is
+    /// refused with the accepted range.
+    #[test]
+    fn cosine_schedule_runs_from_lr_to_lr_final() {
+        let cfg = TrainConfig {
+            lr: 1e-3,
+            lr_final: Some(1e-5),
+            steps: 1_000,
+            ..TrainConfig::default()
+        };
+        assert!((lr_at(&cfg, 0) - 1e-3).abs() < 1e-12);
+        assert!((lr_at(&cfg, 500) - (1e-3 + 1e-5) / 2.0).abs() < 1e-9);
+        assert!((lr_at(&cfg, 1_000) - 1e-5).abs() < 1e-12);
+        assert!((1..=1_000).all(|s| lr_at(&cfg, s) <= lr_at(&cfg, s - 1)));
+        let constant = TrainConfig::default();
+        assert_eq!(lr_at(&constant, 0), lr_at(&constant, 19_999));
+        let bad = TrainConfig {
+            lr_final: Some(1e-2),
+            ..TrainConfig::default()
+        };
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("lr_final must be in [0, lr"), "{e}");
     }
 }
