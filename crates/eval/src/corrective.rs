@@ -33,6 +33,7 @@ use belt_playground::{Action, Playground, PlaygroundError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::goal_reaching::roll_towards;
 use crate::layout::play_meta;
 use crate::{EvalError, Result};
 
@@ -189,28 +190,21 @@ fn try_episode(
         return unstable(e);
     }
     let steps = rng.random_range(0..=cfg.max_policy_steps);
-    let mut obs = to_f32(start.as_slice());
-    let mut z = policy.sample_z(&obs, &goal, rng)?;
+    let obs = to_f32(start.as_slice());
     let mut actor = Actor::new();
-    let mut action = vec![0f32; policy.action_dim()];
-    let mut a64 = vec![0f64; policy.action_dim()];
-    let mut seen = Vec::with_capacity(steps);
-    for t in 0..steps {
-        if t > 0 && cfg.replan_every > 0 && t.is_multiple_of(cfg.replan_every) {
-            z = policy.sample_z(&obs, &goal, rng)?;
-            actor.reset();
-        }
-        actor.act(policy, &obs, &goal, &z, rng, &mut action)?;
-        for (d, &s) in a64.iter_mut().zip(&action) {
-            *d = f64::from(s);
-        }
-        let next = match env.step(&Action::from_slice(&a64)?) {
-            Ok(o) => o,
-            Err(e) => return unstable(e),
-        };
-        obs = to_f32(next.as_slice());
-        seen.push(next);
-    }
+    let Some(seen) = roll_towards(
+        env,
+        policy,
+        &mut actor,
+        &obs,
+        &goal,
+        steps,
+        cfg.replan_every,
+        rng,
+    )?
+    else {
+        return Ok(None);
+    };
     let policy_done = detect(task, start.as_slice(), &seen);
     // 3. the teleoperator takes over.
     let from = env.observation();

@@ -106,36 +106,71 @@ fn trial(
         );
         let horizon = cfg.min_steps.max(scripted.steps);
         env.restore(&saved)?;
-        let mut states = Vec::with_capacity(horizon);
-        let mut obs = to_f32(start.as_slice());
-        let mut z = policy.sample_z(&obs, &goal, rng)?;
-        let mut action = vec![0.0f32; policy.action_dim()];
         let mut actor = match cfg.action {
             ActionMode::Sample => Actor::new(),
             ActionMode::Greedy => Actor::greedy(),
         };
-        for t in 0..horizon {
-            if t > 0 && cfg.replan_every > 0 && t.is_multiple_of(cfg.replan_every) {
-                z = policy.sample_z(&obs, &goal, rng)?;
-                actor.reset();
-            }
-            actor.act(policy, &obs, &goal, &z, rng, &mut action)?;
-            let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
-            let next = match env.step(&Action::from_slice(&a)?) {
-                Ok(o) => o,
-                // An unstable simulation is the policy's failure, not the benchmark's.
-                Err(belt_playground::PlaygroundError::Unstable { .. }) => return Ok(false),
-                Err(e) => return Err(e.into()),
-            };
-            obs = to_f32(next.as_slice());
-            states.push(next);
-        }
+        let obs = to_f32(start.as_slice());
+        let Some(states) = roll_towards(
+            env,
+            policy,
+            &mut actor,
+            &obs,
+            &goal,
+            horizon,
+            cfg.replan_every,
+            rng,
+        )?
+        else {
+            // An unstable simulation is the policy's failure, not the benchmark's.
+            return Ok(false);
+        };
         return Ok(detect(task, start.as_slice(), &states));
     }
     Err(EvalError::NoGoal {
         task: task.name().to_string(),
         tries: cfg.goal_tries,
     })
+}
+
+/// The policy towards `goal` for `steps` steps from `start` (the environment's current
+/// state), the latent drawn from the plan proposal at the start and redrawn every
+/// `replan_every` steps (0: never), the actor reset with it. The observations after each
+/// step, or `None` when the simulation turned unstable.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn roll_towards(
+    env: &mut Playground,
+    policy: &Policy,
+    actor: &mut Actor,
+    start: &[f32],
+    goal: &[f32],
+    steps: usize,
+    replan_every: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Option<Vec<belt_playground::Observation>>> {
+    let mut obs = start.to_vec();
+    let mut z = policy.sample_z(&obs, goal, rng)?;
+    let mut action = vec![0.0f32; policy.action_dim()];
+    let mut a64 = vec![0.0f64; policy.action_dim()];
+    let mut states = Vec::with_capacity(steps);
+    for t in 0..steps {
+        if t > 0 && replan_every > 0 && t.is_multiple_of(replan_every) {
+            z = policy.sample_z(&obs, goal, rng)?;
+            actor.reset();
+        }
+        actor.act(policy, &obs, goal, &z, rng, &mut action)?;
+        for (d, &v) in a64.iter_mut().zip(&action) {
+            *d = f64::from(v);
+        }
+        let next = match env.step(&Action::from_slice(&a64)?) {
+            Ok(o) => o,
+            Err(belt_playground::PlaygroundError::Unstable { .. }) => return Ok(None),
+            Err(e) => return Err(e.into()),
+        };
+        obs = to_f32(next.as_slice());
+        states.push(next);
+    }
+    Ok(Some(states))
 }
 
 /// Run the benchmark for every task (in parallel over tasks; deterministic per seed).

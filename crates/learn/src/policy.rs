@@ -151,7 +151,8 @@ impl Actor {
     ) -> Result<()> {
         let a = policy.action_dim();
         policy.check("action output", out.len(), a)?;
-        if self.next >= self.queue.len() {
+        // Refill when the chunk is played out (or holds less than one action of this policy).
+        if self.next + a > self.queue.len() {
             self.queue.resize(policy.config.dims.chunk_entries(), 0.0);
             if let Err(e) = policy.chunk_into(
                 state,
@@ -166,11 +167,6 @@ impl Actor {
                 return Err(e);
             }
             self.next = 0;
-        }
-        if self.next + a > self.queue.len() {
-            // A queue from a policy of another shape: start over.
-            self.reset();
-            return self.act(policy, state, goal, z, rng, out);
         }
         out.copy_from_slice(&self.queue[self.next..self.next + a]);
         self.next += a;
