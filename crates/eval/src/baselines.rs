@@ -13,7 +13,7 @@
 use belt_core::{PlanRng, Propagator, SuccessDetector};
 use belt_learn::Policy;
 use belt_playground::Playground;
-use belt_playground::detect::detect;
+use belt_playground::detect::{detect, goal_index};
 use belt_playground::layout::OBS_DIM;
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill};
 use rand::{Rng, SeedableRng};
@@ -27,7 +27,8 @@ use crate::{EvalError, Result};
 /// Subtask goals of a chain from a scripted execution.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScriptedGoals {
-    /// The end state of each subtask's scripted segment.
+    /// The goal state of each subtask's scripted segment (its end, or for a button press the
+    /// last state with the light on: [`goal_index`]).
     pub goals: Vec<Vec<f32>>,
     /// Control steps of each subtask's scripted segment.
     pub steps: Vec<usize>,
@@ -52,11 +53,11 @@ pub fn scripted_goals(
         for &task in &problem.tasks {
             match run_skill(&mut env, task, &mut rng, DEFAULT_MAX_STEPS) {
                 Ok(out) => {
-                    let Some(last) = out.states.last() else {
+                    let Some(g) = goal_index(task, &out.states) else {
                         ok = false;
                         break;
                     };
-                    goals.push(last.as_slice().iter().map(|&v| v as f32).collect());
+                    goals.push(out.states[g].as_slice().iter().map(|&v| v as f32).collect());
                     steps.push(out.steps);
                     traj.extend(out.states.iter().map(|o| o.as_slice().to_vec()));
                 }

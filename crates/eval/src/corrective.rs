@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use belt_learn::{Actor, PlaySidecar, PlayWriter, Policy};
-use belt_playground::detect::detect;
+use belt_playground::detect::{detect, goal_index};
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, run_skill_noisy, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
@@ -175,9 +175,9 @@ fn try_episode(
             Err(e) => return unstable(e),
         };
         if detect(task, start.as_slice(), &scripted.states)
-            && let Some(last) = scripted.states.last()
+            && let Some(g) = goal_index(task, &scripted.states)
         {
-            found = Some((start, saved, to_f32(last.as_slice())));
+            found = Some((start, saved, to_f32(scripted.states[g].as_slice())));
             break;
         }
     }

@@ -91,8 +91,9 @@ impl Propagator<PgState, PgTask> for ActionModelPropagator {
         let mut next = vec![0f32; OBS_DIM];
         let mut action = vec![0f32; self.policy.action_dim()];
         let mut states = Vec::with_capacity(steps as usize);
-        // Every edge starts a new chunk: a task's rollout begins at its own start state.
-        self.actor.reset();
+        // Every edge starts a new rollout (chunk and history): a task's rollout begins at
+        // its own start state.
+        self.actor.restart();
         for _ in 0..steps {
             self.actor
                 .act(&self.policy, &x, &task.goal, &z, rng, &mut action)?;

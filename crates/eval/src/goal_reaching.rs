@@ -4,7 +4,7 @@
 
 use crate::{EvalError, Result};
 use belt_learn::{Actor, Policy};
-use belt_playground::detect::detect;
+use belt_playground::detect::{detect, goal_index};
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
@@ -97,13 +97,10 @@ fn trial(
         if !detect(task, start.as_slice(), &scripted.states) {
             continue;
         }
-        let goal = to_f32(
-            scripted
-                .states
-                .last()
-                .expect("a successful run has states")
-                .as_slice(),
-        );
+        let Some(g) = goal_index(task, &scripted.states) else {
+            continue;
+        };
+        let goal = to_f32(scripted.states[g].as_slice());
         let horizon = cfg.min_steps.max(scripted.steps);
         env.restore(&saved)?;
         let mut actor = match cfg.action {

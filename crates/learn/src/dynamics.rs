@@ -357,10 +357,7 @@ impl Norms {
             .zip(lens)
             .map(|((m, s), len)| -> Result<Normalizer> {
                 if len == 0 {
-                    return Ok(Normalizer {
-                        mean: Vec::new(),
-                        std: Vec::new(),
-                    });
+                    return Ok(Normalizer::new(Vec::new(), Vec::new()));
                 }
                 let std = read_f32(st, s, &[len], path)?;
                 if let Some(bad) = std.iter().find(|v| !(**v > 0.0 && v.is_finite())) {
@@ -369,10 +366,7 @@ impl Norms {
                         reason: format!("tensor `{s}` holds {bad}, not a positive scale"),
                     });
                 }
-                Ok(Normalizer {
-                    mean: read_f32(st, m, &[len], path)?,
-                    std,
-                })
+                Ok(Normalizer::new(read_f32(st, m, &[len], path)?, std))
             })
             .collect::<Result<Vec<_>>>()?
             .into_iter();
@@ -405,7 +399,7 @@ fn moments<'a>(rows: impl Iterator<Item = &'a [f32]>, dim: usize, floor: f32) ->
             (mu as f32, sd.max(floor))
         })
         .unzip();
-    Normalizer { mean, std }
+    Normalizer::new(mean, std)
 }
 
 /// What an input row is made of besides the state.

@@ -65,6 +65,12 @@ pub struct ModelDims {
     /// predict one action.
     #[serde(default = "one")]
     pub chunk: usize,
+    /// The decoder also sees the last control step's state change `x_t - x_{t-1}` (normalised
+    /// by its own per-entry spread; zero at a rollout's first step), so it knows which way the
+    /// arm is already moving and keeps to one way of doing the task instead of switching
+    /// between them from step to step. Checkpoints without the field see the state alone.
+    #[serde(default)]
+    pub history: bool,
     /// Channels of the plan-recognition convolutions.
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions.
@@ -97,6 +103,12 @@ impl ModelDims {
         } else {
             self.action_dim * self.mixtures
         }
+    }
+
+    /// Width of the decoder's input: state, goal, latent and, with [`ModelDims::history`],
+    /// the state change.
+    pub fn decoder_input(&self) -> usize {
+        2 * self.state_dim + self.z_dim() + if self.history { self.state_dim } else { 0 }
     }
 
     /// Latent size actually used (0 for GCBC).
@@ -309,6 +321,8 @@ pub(crate) struct Batch {
     pub(crate) x: Tensor,
     /// `[N, S]` decoder goals.
     pub(crate) g: Tensor,
+    /// With history: `[N, S]` normalised state changes `x_t - x_{t-1}`.
+    pub(crate) dx: Option<Tensor>,
     /// `[N, C·A]` target action chunks in `[-1, 1]` (the next `C` actions, step-major).
     pub(crate) a: Tensor,
     /// LMP only: `[N]` window index of each decoder row.
@@ -333,7 +347,7 @@ impl Model {
         dims.validate()?;
         let mut p = Params::default();
         let (s, a, h, z) = (dims.state_dim, dims.action_dim, dims.hidden, dims.z_dim());
-        let mut dec_sizes = vec![2 * s + z];
+        let mut dec_sizes = vec![dims.decoder_input()];
         dec_sizes.extend(std::iter::repeat_n(h, dims.layers));
         dec_sizes.push(dims.head_dim());
         let decoder = Mlp::new(&mut p, "dec", &dec_sizes, &mut src, dev)?;
@@ -401,10 +415,21 @@ impl Model {
                 let zs = (&mu_q + (lv_q.affine(0.5, 0.0)?.exp()? * eps)?)?;
                 let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
                 let zr = zs.contiguous()?.index_select(win, 0)?;
-                (Tensor::cat(&[&b.x, &b.g, &zr], 1)?, Some(kl))
+                (vec![b.x.clone(), b.g.clone(), zr], Some(kl))
             }
-            _ => (Tensor::cat(&[&b.x, &b.g], 1)?, None),
+            _ => (vec![b.x.clone(), b.g.clone()], None),
         };
+        let mut dec_in = dec_in;
+        match (&b.dx, self.dims.history) {
+            (Some(dx), true) => dec_in.push(dx.clone()),
+            (None, false) => {}
+            _ => {
+                return Err(LearnError::Config(
+                    "batch and model disagree on the history input".into(),
+                ));
+            }
+        }
+        let dec_in = Tensor::cat(&dec_in, 1)?;
         let out = self.decoder.forward(&dec_in)?;
         let nll = modl_nll(
             &out,

@@ -14,6 +14,7 @@ use crate::checkpoint::{self, CheckpointConfig, WEIGHTS_FILE};
 use crate::data::LayoutInfo;
 use crate::error::{LearnError, Result};
 use crate::model::{Arch, LOG_SCALE_MIN, LOGVAR_MAX, LOGVAR_MIN};
+use crate::train::DELTA_CLIP;
 
 #[derive(Clone)]
 pub(crate) struct Layer {
@@ -110,6 +111,9 @@ pub struct Actor {
     queue: Vec<f32>,
     next: usize,
     greedy: bool,
+    /// The state of the previous step (empty at a rollout's start), for a policy with a
+    /// history input.
+    prev: Vec<f32>,
 }
 
 impl Actor {
@@ -127,10 +131,19 @@ impl Actor {
         }
     }
 
-    /// Drops the rest of the current chunk: the next [`Actor::act`] asks the policy.
+    /// Drops the rest of the current chunk: the next [`Actor::act`] asks the policy. Call it
+    /// when the goal or the latent plan changes within a rollout; the previous step's state is
+    /// kept (the rollout goes on).
     pub fn reset(&mut self) {
         self.queue.clear();
         self.next = 0;
+    }
+
+    /// Starts a new rollout: [`Actor::reset`], and the next state is treated as the first of
+    /// its rollout (no state change before it).
+    pub fn restart(&mut self) {
+        self.reset();
+        self.prev.clear();
     }
 
     /// Actions of the current chunk not played yet.
@@ -139,7 +152,8 @@ impl Actor {
     }
 
     /// The action for this step: the next one of the pending chunk, else the first of a new
-    /// chunk sampled at `state`.
+    /// chunk sampled at `state` (and, for a policy with a history input, the state change since
+    /// the previous call's `state`).
     pub fn act(
         &mut self,
         policy: &Policy,
@@ -154,8 +168,10 @@ impl Actor {
         // Refill when the chunk is played out (or holds less than one action of this policy).
         if self.next + a > self.queue.len() {
             self.queue.resize(policy.config.dims.chunk_entries(), 0.0);
+            let prev = (!self.prev.is_empty()).then_some(&self.prev[..]);
             if let Err(e) = policy.chunk_into(
                 state,
+                prev,
                 goal,
                 z,
                 rng,
@@ -163,11 +179,13 @@ impl Actor {
                 &mut self.queue,
                 self.greedy,
             ) {
-                self.reset();
+                self.restart();
                 return Err(e);
             }
             self.next = 0;
         }
+        self.prev.clear();
+        self.prev.extend_from_slice(state);
         out.copy_from_slice(&self.queue[self.next..self.next + a]);
         self.next += a;
         Ok(())
@@ -182,6 +200,8 @@ pub struct Policy {
     prior: Option<PlainMlp>,
     mean: Vec<f32>,
     inv_std: Vec<f32>,
+    /// With a history input: 1 / the spread of one step's state change.
+    inv_delta_std: Option<Vec<f32>>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -223,7 +243,7 @@ impl Policy {
             Ok(PlainMlp { layers })
         };
         let hidden = std::iter::repeat_n(d.hidden, d.layers);
-        let dec_sizes: Vec<usize> = std::iter::once(2 * s + z)
+        let dec_sizes: Vec<usize> = std::iter::once(d.decoder_input())
             .chain(hidden.clone())
             .chain(std::iter::once(d.head_dim()))
             .collect();
@@ -240,6 +260,11 @@ impl Policy {
         };
         let mean = get("norm.state_mean", &[s])?;
         let std = get("norm.state_std", &[s])?;
+        let delta_std = if d.history {
+            Some(get(crate::train::DELTA_STD_TENSOR, &[s])?)
+        } else {
+            None
+        };
         let a = d.action_dim;
         if config.action_low.len() != a || config.action_high.len() != a {
             return Err(LearnError::Shape {
@@ -257,6 +282,7 @@ impl Policy {
         }
         Ok(Self {
             inv_std: std.iter().map(|v| 1.0 / v).collect(),
+            inv_delta_std: delta_std.map(|d| d.iter().map(|v| 1.0 / v).collect()),
             mean,
             decoder,
             prior,
@@ -370,6 +396,12 @@ impl Policy {
         r
     }
 
+    /// Whether the decoder sees the previous step's state change ([`Actor`] supplies it; the
+    /// single-call methods, without a previous state, give it none).
+    pub fn has_history(&self) -> bool {
+        self.config.dims.history
+    }
+
     /// Actions one decoder call predicts (1 unless the policy was trained with action
     /// chunking).
     pub fn chunk(&self) -> usize {
@@ -387,15 +419,16 @@ impl Policy {
         scratch: &mut Scratch,
         out: &mut [f32],
     ) -> Result<()> {
-        self.chunk_into(state, goal, z, rng, scratch, out, false)
+        self.chunk_into(state, None, goal, z, rng, scratch, out, false)
     }
 
     /// [`Policy::act_chunk_into`], or with `greedy` the most probable component's mean per
     /// entry (no sampling).
     #[allow(clippy::too_many_arguments)]
-    fn chunk_into(
+    pub(crate) fn chunk_into(
         &self,
         state: &[f32],
+        prev: Option<&[f32]>,
         goal: &[f32],
         z: &[f32],
         rng: &mut impl Rng,
@@ -405,7 +438,7 @@ impl Policy {
     ) -> Result<()> {
         let d = &self.config.dims;
         self.check("action chunk output", out.len(), d.chunk_entries())?;
-        self.head_into(state, goal, z, scratch)?;
+        self.head_into(state, prev, goal, z, scratch)?;
         let params = if self.decoder.layers.len() % 2 == 1 {
             &scratch.a[..d.head_dim()]
         } else {
@@ -457,9 +490,17 @@ impl Policy {
 
     /// The raw MODL parameters `[logits | means | log_scales]` (each `action_dim × mixtures`)
     /// for one input, e.g. to compare with the training network.
-    pub fn head(&self, state: &[f32], goal: &[f32], z: &[f32]) -> Result<Vec<f32>> {
+    /// `prev` is the previous step's state for a policy with a history input (`None`: no
+    /// change, as at a rollout's first step; ignored by a policy without one).
+    pub fn head(
+        &self,
+        state: &[f32],
+        prev: Option<&[f32]>,
+        goal: &[f32],
+        z: &[f32],
+    ) -> Result<Vec<f32>> {
         let mut scratch = Scratch::default();
-        self.head_into(state, goal, z, &mut scratch)?;
+        self.head_into(state, prev, goal, z, &mut scratch)?;
         let h = self.config.dims.head_dim();
         Ok(if self.decoder.layers.len() % 2 == 1 {
             scratch.a[..h].to_vec()
@@ -468,7 +509,14 @@ impl Policy {
         })
     }
 
-    fn head_into(&self, state: &[f32], goal: &[f32], z: &[f32], sc: &mut Scratch) -> Result<()> {
+    fn head_into(
+        &self,
+        state: &[f32],
+        prev: Option<&[f32]>,
+        goal: &[f32],
+        z: &[f32],
+        sc: &mut Scratch,
+    ) -> Result<()> {
         self.check("state", state.len(), self.state_dim())?;
         self.check("goal", goal.len(), self.state_dim())?;
         self.check("latent z", z.len(), self.latent_dim())?;
@@ -476,6 +524,21 @@ impl Policy {
         self.normalize(state, &mut sc.input);
         self.normalize(goal, &mut sc.input);
         sc.input.extend_from_slice(z);
+        if let Some(inv) = &self.inv_delta_std {
+            match prev {
+                Some(p) => {
+                    self.check("previous state", p.len(), self.state_dim())?;
+                    sc.input.extend(
+                        state
+                            .iter()
+                            .zip(p)
+                            .zip(inv)
+                            .map(|((c, p), i)| ((c - p) * i).clamp(-DELTA_CLIP, DELTA_CLIP)),
+                    );
+                }
+                None => sc.input.extend(std::iter::repeat_n(0.0, state.len())),
+            }
+        }
         let w = self.decoder.width();
         if sc.a.len() < w {
             sc.a.resize(w, 0.0);
@@ -645,10 +708,17 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         synthetic::write_reaching_play(&tmp.path().join("d"), 4, 40, 10, 2).unwrap();
         let data = PlayData::load(tmp.path().join("d")).unwrap();
-        for (arch, chunk) in [(Arch::Gcbc, 1), (Arch::Lmp, 1), (Arch::Gcbc, 3)] {
+        for (arch, chunk, history) in [
+            (Arch::Gcbc, 1, false),
+            (Arch::Lmp, 1, false),
+            (Arch::Gcbc, 3, false),
+            (Arch::Gcbc, 1, true),
+            (Arch::Lmp, 2, true),
+        ] {
             let cfg = TrainConfig {
                 arch,
                 chunk,
+                history,
                 hidden: 24,
                 latent_dim: 3,
                 enc_channels: 8,
@@ -658,7 +728,7 @@ mod tests {
                 steps: 3,
                 ..TrainConfig::default()
             };
-            let out = tmp.path().join(format!("{arch:?}-{chunk}"));
+            let out = tmp.path().join(format!("{arch:?}-{chunk}-{history}"));
             let rep = train_on_data(&cfg, &data, &out, |_| ControlFlow::Continue(())).unwrap();
             let policy = Policy::load(&rep.policy_dir).unwrap();
             let map = checkpoint::load_tensors(&rep.policy_dir.join(WEIGHTS_FILE)).unwrap();
@@ -668,11 +738,23 @@ mod tests {
             let z: Vec<f32> = (0..policy.latent_dim())
                 .map(|i| 0.3 * i as f32 - 0.2)
                 .collect();
-            let plain = policy.head(&state, &goal, &z).unwrap();
+            let prev = [0.12f32, -0.25, 0.5, 0.0];
+            let plain = policy.head(&state, Some(&prev), &goal, &z).unwrap();
             let mut input = Vec::new();
             policy.normalize(&state, &mut input);
             policy.normalize(&goal, &mut input);
             input.extend_from_slice(&z);
+            assert_eq!(policy.has_history(), history);
+            if history {
+                // The training side's featurisation, from the saved spread.
+                let ds: Vec<f32> = map[crate::train::DELTA_STD_TENSOR]
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1()
+                    .unwrap();
+                crate::train::push_delta(&state, &prev, &ds, &mut input);
+                assert!(input[input.len() - 4..].iter().any(|v| v.abs() > 0.1));
+            }
             let n = input.len();
             let t = Tensor::from_vec(input.clone(), (1, n), &Device::Cpu).unwrap();
             let reference: Vec<f32> = model

@@ -41,6 +41,8 @@ pub struct Window {
     pub start: usize,
     /// Number of rows; the goal is row `start + len - 1`.
     pub len: usize,
+    /// First row of the episode the window lies in (rows before it belong to another).
+    pub episode_start: usize,
 }
 
 impl Window {
@@ -111,6 +113,7 @@ impl WindowSampler {
                 return Window {
                     start: e.start + k,
                     len,
+                    episode_start: e.start,
                 };
             }
             k -= c;
@@ -125,6 +128,7 @@ impl WindowSampler {
         Window {
             start: e.start,
             len: len.min(e.len()),
+            episode_start: e.start,
         }
     }
 

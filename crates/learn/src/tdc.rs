@@ -505,7 +505,7 @@ fn fit_normalizer(data: &[PlayData], episodes: &[(usize, Range<usize>)]) -> Norm
             ((q / n - mu * mu).max(0.0).sqrt() as f32).max(1e-3)
         })
         .collect();
-    Normalizer { mean, std }
+    Normalizer::new(mean, std)
 }
 
 /// Loads data folders and checks that they share one state layout.

@@ -48,6 +48,8 @@ pub struct TrainConfig {
     /// Actions per decoder call (action chunking, see [`ModelDims::chunk`]); 1 predicts one
     /// action per step.
     pub chunk: usize,
+    /// Give the decoder the last step's state change (see [`ModelDims::history`]).
+    pub history: bool,
     /// Channels of the plan-recognition convolutions (LMP).
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions (LMP).
@@ -106,6 +108,7 @@ impl Default for TrainConfig {
             bins: 256,
             shared_mixture: false,
             chunk: 1,
+            history: false,
             enc_channels: 128,
             enc_kernel: 5,
             enc_convs: 2,
@@ -149,6 +152,7 @@ impl TrainConfig {
             bins: self.bins,
             shared_mixture: self.shared_mixture,
             chunk: self.chunk,
+            history: self.history,
             enc_channels: self.enc_channels,
             enc_kernel: self.enc_kernel,
             enc_convs: self.enc_convs,
@@ -252,6 +256,11 @@ pub const CHECKPOINTS_DIR: &str = "checkpoints";
 pub const POLICY_DIR: &str = "policy";
 /// CSV of losses (under `out_dir`).
 pub const LOSSES_CSV: &str = "losses.csv";
+/// Checkpoint tensor holding [`Normalizer::delta_std`].
+pub(crate) const DELTA_STD_TENSOR: &str = "norm.delta_std";
+/// Fraction of training rows whose state change is zeroed, as at a rollout's first step
+/// (a rollout started from a moving state, e.g. a planner's tree node, sees no change first).
+const HISTORY_DROPOUT: f32 = 0.05;
 const CSV_HEADER: &str = "step,train_loss,train_nll,train_kl,val_loss,elapsed_s";
 const KEEP_CHECKPOINTS: usize = 2;
 const VAL_SALT: u64 = 0x7a1d_a7e0_0000_0002;
@@ -261,9 +270,34 @@ const VAL_SALT: u64 = 0x7a1d_a7e0_0000_0002;
 pub(crate) struct Normalizer {
     pub(crate) mean: Vec<f32>,
     pub(crate) std: Vec<f32>,
+    /// Spread of one step's state change per entry (policies with a history input only).
+    pub(crate) delta_std: Option<Vec<f32>>,
+}
+
+/// Normalised state changes are clipped to this magnitude: a light switching, whose change is
+/// rare, stays a strong but bounded signal.
+pub(crate) const DELTA_CLIP: f32 = 10.0;
+
+/// Writes the normalised, clipped state change `(cur - prev) / delta_std` to `out`.
+pub(crate) fn push_delta(cur: &[f32], prev: &[f32], delta_std: &[f32], out: &mut Vec<f32>) {
+    out.extend(
+        cur.iter()
+            .zip(prev)
+            .zip(delta_std)
+            .map(|((c, p), s)| ((c - p) / s).clamp(-DELTA_CLIP, DELTA_CLIP)),
+    );
 }
 
 impl Normalizer {
+    /// A state normaliser (no state-change spread).
+    pub(crate) fn new(mean: Vec<f32>, std: Vec<f32>) -> Self {
+        Self {
+            mean,
+            std,
+            delta_std: None,
+        }
+    }
+
     pub(crate) fn fit(data: &PlayData, episodes: &[usize]) -> Self {
         let s = data.state_dim();
         let mut sum = vec![0f64; s];
@@ -289,7 +323,33 @@ impl Normalizer {
                 ((q / n - mu * mu).max(0.0).sqrt() as f32).max(1e-3)
             })
             .collect();
-        Self { mean, std }
+        Self::new(mean, std)
+    }
+
+    /// Also fits the spread of one step's state change (root mean square over consecutive
+    /// rows of the same episode, floored like the state's).
+    pub(crate) fn with_deltas(mut self, data: &PlayData, episodes: &[usize]) -> Self {
+        let s = data.state_dim();
+        let mut sq = vec![0f64; s];
+        let mut n = 0f64;
+        for &e in episodes {
+            let rows = data.episodes[e].clone();
+            for r in rows.start + 1..rows.end {
+                let (cur, prev) = (data.state(r), data.state(r - 1));
+                for j in 0..s {
+                    let d = f64::from(cur[j]) - f64::from(prev[j]);
+                    sq[j] += d * d;
+                }
+                n += 1.0;
+            }
+        }
+        let n = n.max(1.0);
+        self.delta_std = Some(
+            sq.iter()
+                .map(|q| ((q / n).sqrt() as f32).max(1e-4))
+                .collect(),
+        );
+        self
     }
 
     pub(crate) fn apply(&self, x: &[f32], out: &mut Vec<f32>) {
@@ -300,9 +360,9 @@ impl Normalizer {
         );
     }
 
-    pub(crate) fn tensors(&self) -> Result<[(String, Tensor); 2]> {
+    pub(crate) fn tensors(&self) -> Result<Vec<(String, Tensor)>> {
         let s = self.mean.len();
-        Ok([
+        let mut out = vec![
             (
                 "norm.state_mean".to_string(),
                 Tensor::from_vec(self.mean.clone(), s, &Device::Cpu)?,
@@ -311,7 +371,14 @@ impl Normalizer {
                 "norm.state_std".to_string(),
                 Tensor::from_vec(self.std.clone(), s, &Device::Cpu)?,
             ),
-        ])
+        ];
+        if let Some(d) = &self.delta_std {
+            out.push((
+                DELTA_STD_TENSOR.to_string(),
+                Tensor::from_vec(d.clone(), s, &Device::Cpu)?,
+            ));
+        }
+        Ok(out)
     }
 
     pub(crate) fn from_tensors(
@@ -337,6 +404,11 @@ impl Normalizer {
         Ok(Self {
             mean: get("norm.state_mean")?,
             std: get("norm.state_std")?,
+            delta_std: if map.contains_key(DELTA_STD_TENSOR) {
+                Some(get(DELTA_STD_TENSOR)?)
+            } else {
+                None
+            },
         })
     }
 }
@@ -465,6 +537,8 @@ struct Batcher<'a> {
     latent: usize,
     steps_per_window: usize,
     chunk: usize,
+    /// The state-change spread when the decoder has a history input.
+    history: Option<&'a [f32]>,
     device: &'a Device,
 }
 
@@ -477,6 +551,7 @@ impl Batcher<'_> {
         let ca = self.chunk * a;
         let mut act = Vec::with_capacity(n * ca);
         let mut win = Vec::with_capacity(n);
+        let mut dx = Vec::with_capacity(if self.history.is_some() { n * s } else { 0 });
         let mut goal = Vec::with_capacity(s);
         for (b, w) in windows.iter().enumerate() {
             goal.clear();
@@ -487,6 +562,15 @@ impl Batcher<'_> {
                 let t = rng.random_range(0..w.len - self.chunk);
                 let r = w.start + t;
                 self.norm.apply(self.data.state(r), &mut x);
+                if let Some(ds) = self.history {
+                    // The episode's first row, and a few others, see no change.
+                    let prev = if r > w.episode_start && rng.random::<f32>() >= HISTORY_DROPOUT {
+                        r - 1
+                    } else {
+                        r
+                    };
+                    push_delta(self.data.state(r), self.data.state(prev), ds, &mut dx);
+                }
                 g.extend_from_slice(&goal);
                 for c in 0..self.chunk {
                     self.scale.to_unit(self.data.action(r + c), &mut act);
@@ -499,6 +583,10 @@ impl Batcher<'_> {
             x: Tensor::from_vec(x, (n, s), dev)?,
             g: Tensor::from_vec(g, (n, s), dev)?,
             a: Tensor::from_vec(act, (n, ca), dev)?,
+            dx: match self.history {
+                Some(_) => Some(Tensor::from_vec(dx, (n, s), dev)?),
+                None => None,
+            },
             win: None,
             windows: None,
             prior_in: None,
@@ -698,6 +786,12 @@ pub fn train_on_data(
             })?;
             let model = Model::new(&dims, Source::Load(&map), &device)?;
             let norm = Normalizer::from_tensors(&map, s, &dir.join(WEIGHTS_FILE))?;
+            if dims.history && norm.delta_std.is_none() {
+                return Err(LearnError::CorruptCheckpoint {
+                    path: dir.join(WEIGHTS_FILE),
+                    reason: format!("tensor `{DELTA_STD_TENSOR}` is missing"),
+                });
+            }
             let opt_path = dir.join(OPTIM_FILE);
             let opt_map = checkpoint::load_tensors(&opt_path)?;
             let mut adam = Adam::new(&model.params.vars, cfg.lr)?;
@@ -715,7 +809,10 @@ pub fn train_on_data(
         } else {
             let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
             let model = Model::new(&dims, Source::Init(&mut init_rng), &device)?;
-            let norm = Normalizer::fit(data, &train_eps);
+            let mut norm = Normalizer::fit(data, &train_eps);
+            if dims.history {
+                norm = norm.with_deltas(data, &train_eps);
+            }
             let adam = Adam::new(&model.params.vars, cfg.lr)?;
             (model, norm, adam, 0, 0.0, None, None)
         };
@@ -728,6 +825,7 @@ pub fn train_on_data(
         latent: dims.z_dim(),
         steps_per_window: cfg.steps_per_window,
         chunk: cfg.chunk,
+        history: norm.delta_std.as_deref().filter(|_| dims.history),
         device: &device,
     };
     let val_batches: Vec<Batch> = match &val_sampler {

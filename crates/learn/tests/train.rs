@@ -97,6 +97,66 @@ fn gcbc_learns_and_plain_policy_moves_toward_the_goal() {
     assert_eq!(batch, single);
 }
 
+/// The history input: in the toy play the action follows a hidden intermediate target, which
+/// the last step's motion reveals (each action is 0.85 of the previous one between target
+/// changes), so a decoder that sees the state change predicts held-out actions much better;
+/// an [`Actor`] hands it the change between the states it is given, and `restart` forgets it.
+#[test]
+fn a_history_input_reads_the_motion_and_the_actor_supplies_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy_data(&tmp.path().join("data"));
+    let mut last = Vec::new();
+    for history in [false, true] {
+        let out = tmp.path().join(format!("run-{history}"));
+        let cfg = TrainConfig {
+            history,
+            ..tiny(Arch::Gcbc, 300)
+        };
+        let report = train_on_data(&cfg, &data, &out, go()).unwrap();
+        last.push(*csv_val_losses(&out).last().unwrap());
+        if !history {
+            continue;
+        }
+        let policy = Policy::load(&report.policy_dir).unwrap();
+        assert!(policy.has_history());
+        let a = policy.action_dim();
+        let goal = [0.4f32, 0.0, 0.0, 1.0];
+        let (prev, state) = ([0.0f32, 0.06, 0.0, 1.0], [0.0f32, 0.0, 0.0, 1.0]);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut step = vec![0f32; a];
+        let (mut dy_moving, mut dy_rest) = (0f32, 0f32);
+        let mut actor = Actor::new();
+        for _ in 0..200 {
+            // Moving in -y: the actor saw `prev`, then `state`.
+            actor.restart();
+            actor
+                .act(&policy, &prev, &goal, &[], &mut rng, &mut step)
+                .unwrap();
+            actor
+                .act(&policy, &state, &goal, &[], &mut rng, &mut step)
+                .unwrap();
+            dy_moving += step[1] / 200.0;
+            // At rest: a restarted actor sees no change.
+            actor.restart();
+            actor
+                .act(&policy, &state, &goal, &[], &mut rng, &mut step)
+                .unwrap();
+            dy_rest += step[1] / 200.0;
+        }
+        eprintln!("mean dy: moving {dy_moving}, at rest {dy_rest}");
+        assert!(dy_moving < -0.02, "moving: mean dy {dy_moving}");
+        assert!(
+            dy_rest.abs() < dy_moving.abs() / 2.0,
+            "rest {dy_rest} moving {dy_moving}"
+        );
+    }
+    eprintln!("validation loss plain / history: {last:?}");
+    assert!(
+        last[1] < last[0] - 0.3,
+        "validation loss plain / history: {last:?}"
+    );
+}
+
 /// Action chunking: the head predicts 4 actions at once; the learned chunk heads for the goal
 /// at every one of its steps, and an [`Actor`] plays a chunk to its end before asking again.
 #[test]

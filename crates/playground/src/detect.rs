@@ -377,6 +377,22 @@ pub fn completion_index<S: AsRef<[f64]>>(
     None
 }
 
+/// Index (into `states`) of the observation that shows a scripted execution of `task` done:
+/// its goal state. For a lasting task that is the last state; for a transient one (a button
+/// press, whose light goes out when the button is released) the last state in which the goal
+/// condition still holds, since the end of the segment no longer shows it. `None` for an
+/// empty segment or a transient task whose condition never held.
+pub fn goal_index<S: AsRef<[f64]>>(task: Task, states: &[S]) -> Option<usize> {
+    let last = states.len().checked_sub(1)?;
+    if !task.is_transient() {
+        return Some(last);
+    }
+    let th = Thresholds::default();
+    states
+        .iter()
+        .rposition(|o| obs_of(o.as_ref()).is_some_and(|o| goal_holds(task, &th, &o, &o, 0.0)))
+}
+
 /// Whether `task` was done in the segment that starts at `start` and goes through `states`
 /// (default thresholds).
 pub fn detect<S: AsRef<[f64]>>(

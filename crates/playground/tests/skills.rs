@@ -58,3 +58,50 @@ fn skills_success_rates() {
         chains.successes, chains.trials, chains.failures
     );
 }
+
+/// A button press ends on what the observation shows: the light comes on, the button is held
+/// a few steps and released, so the segment's last state shows no light; its goal state
+/// ([`goal_index`]) is the last one that does, and a lasting task's goal is its last state.
+#[test]
+fn a_press_ends_on_the_light_and_its_goal_shows_it() {
+    use belt_playground::Playground;
+    use belt_playground::detect::{detect, goal_index};
+    use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
+    use belt_playground::symbolic;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    let mut env = Playground::new().expect("env");
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for (task, light) in [(Task::PushRed, 0), (Task::PushBlue, 2)] {
+        let start = symbolic::reset_states()
+            .into_iter()
+            .find(|s| s.admits(task))
+            .expect("a start");
+        let s0 = env
+            .reset_to_pose(&start_pose_for(&start, &mut rng))
+            .expect("reset");
+        let out = run_skill(&mut env, task, &mut rng, DEFAULT_MAX_STEPS).expect("skill");
+        assert!(detect(task, s0.as_slice(), &out.states), "{task}");
+        let lit = out.states.iter().filter(|o| o.light_on(light)).count();
+        assert!((16..=60).contains(&lit), "{task}: light on for {lit} steps");
+        assert!(
+            !out.states.last().expect("states").light_on(light),
+            "{task}"
+        );
+        let g = goal_index(task, &out.states).expect("a goal");
+        assert!(out.states[g].light_on(light), "{task}");
+        assert!(out.states[g + 1..].iter().all(|o| !o.light_on(light)));
+    }
+    let start = symbolic::reset_states()
+        .into_iter()
+        .find(|s| s.admits(Task::OpenDrawer))
+        .expect("a start");
+    env.reset_to_pose(&start_pose_for(&start, &mut rng))
+        .expect("reset");
+    let out = run_skill(&mut env, Task::OpenDrawer, &mut rng, DEFAULT_MAX_STEPS).expect("skill");
+    assert_eq!(
+        goal_index(Task::OpenDrawer, &out.states),
+        Some(out.steps - 1)
+    );
+    assert_eq!(goal_index(Task::PushRed, &out.states), None);
+}
