@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use belt_learn::{Actor, PlaySidecar, PlayWriter, Policy};
-use belt_playground::detect::{detect, goal_index};
+use belt_playground::detect::detect;
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, run_skill_noisy, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
@@ -174,10 +174,14 @@ fn try_episode(
             Ok(o) => o,
             Err(e) => return unstable(e),
         };
+        // The prefix heads for the segment's end state (for a button press, the released
+        // state after it; the benchmark's goal is the last lit state, `goal_index`): any goal
+        // of the task gives the policy states to take over from, and this one keeps the
+        // shipped models' correction data reproducible.
         if detect(task, start.as_slice(), &scripted.states)
-            && let Some(g) = goal_index(task, &scripted.states)
+            && let Some(last) = scripted.states.last()
         {
-            found = Some((start, saved, to_f32(scripted.states[g].as_slice())));
+            found = Some((start, saved, to_f32(last.as_slice())));
             break;
         }
     }

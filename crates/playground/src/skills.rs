@@ -51,12 +51,6 @@ pub struct SkillOutcome {
 
 /// Safe travel height for the grasp centre (m): clears an upright block and the drawer handle.
 const SAFE_Z: f64 = 0.15;
-/// Horizontal distance (m) within which [`Ctl::travel`] adjusts in place instead of rising.
-const NEAR_XY: f64 = 0.03;
-/// Steps a button is held down once its light is on (drawn per press, inclusive): long enough
-/// that a state T = 32 steps after the light came on still often shows it, which a learned
-/// model jumping T steps at a time needs in order to see the press at all.
-const PRESS_HOLD: [usize; 2] = [16, 48];
 
 /// Runs out of step budget.
 struct OutOfSteps;
@@ -167,20 +161,8 @@ impl Ctl<'_> {
         self.go([e[0], e[1], e[2].max(SAFE_Z)], yaw, grip, 0)
     }
 
-    /// Brings the grasp centre to above `xy`, ready to descend to `approach_z`, turning to
-    /// `yaw` on the way: from afar it rises and travels at the safe height; from within
-    /// [`NEAR_XY`] of `xy` (a correction taking over next to its target) it moves across at
-    /// its own height, first rising straight up to `approach_z` if it is below it, instead of
-    /// starting over from the safe height.
-    fn travel(&mut self, xy: [f64; 2], yaw: f64, grip: f64, approach_z: f64) -> Flow {
-        let e = self.obs.ee_pos();
-        if (e[0] - xy[0]).hypot(e[1] - xy[1]) < NEAR_XY {
-            if e[2] < approach_z {
-                self.go([e[0], e[1], approach_z], yaw, grip, 0)?;
-            }
-            let z = self.obs.ee_pos()[2].max(approach_z);
-            return self.go([xy[0], xy[1], z], yaw, grip, 0);
-        }
+    /// Travels at the safe height to above `xy`, turning to `yaw` on the way.
+    fn travel(&mut self, xy: [f64; 2], yaw: f64, grip: f64) -> Flow {
         self.rise(grip)?;
         self.go([xy[0], xy[1], SAFE_Z], yaw, grip, 0)
     }
@@ -232,32 +214,13 @@ fn grasp(c: &mut Ctl<'_>) -> std::result::Result<f64, Stop> {
     let yaw = grasp_yaw(&o);
     let dz = if block_flat(&o) { 0.013 } else { 0.02 };
     let z = (b[2] + dz).max(-0.10);
-    c.travel([b[0], b[1]], yaw, 1.0, z + 0.06)?;
+    c.travel([b[0], b[1]], yaw, 1.0)?;
     c.go([b[0], b[1], z + 0.06], yaw, 1.0, 0)?;
     let b = c.obs.block_pos();
     c.go([b[0], b[1], z], yaw, 1.0, 2)?;
     let e = c.obs.ee_pos();
     c.go(e, yaw, -1.0, 10)?;
     Ok(yaw)
-}
-
-/// Pushes button `i` (the gripper above it at `xy`) down until its light is on, holds it
-/// there for a random [`PRESS_HOLD`] steps and stops: the press ends on what the observation shows, not
-/// after a fixed time (the target is below the button's travel, so a fixed-time press would
-/// lean on it until [`Ctl::go`] gives up).
-fn press(c: &mut Ctl<'_>, xy: [f64; 2], yaw: f64, i: usize) -> Flow {
-    let target = [xy[0], xy[1], -0.005];
-    for _ in 0..90 {
-        if c.obs.light_on(i) {
-            break;
-        }
-        c.step(target, yaw, -1.0)?;
-    }
-    let hold = c.rng.random_range(PRESS_HOLD[0]..=PRESS_HOLD[1]);
-    for _ in 0..hold {
-        c.step(target, yaw, -1.0)?;
-    }
-    Ok(())
 }
 
 /// Lowers the held block to `z`, lets go and rises.
@@ -304,7 +267,7 @@ fn push(c: &mut Ctl<'_>, dir: [f64; 2], dist: f64, follow: bool) -> Flow {
     let gap = depth + PAD_HALF_DEPTH + 0.025;
     let p0 = [b[0] - gap * dir[0], b[1] - gap * dir[1]];
     let z = PUSH_Z + c.jitter(0.003);
-    c.travel(p0, yaw, grip, z)?;
+    c.travel(p0, yaw, grip)?;
     c.go([p0[0], p0[1], z], yaw, grip, 0)?;
     let saved = c.speed;
     c.speed = saved.min(0.6);
@@ -367,9 +330,9 @@ fn script(c: &mut Ctl<'_>, task: Task) -> Flow {
             let (x, y) = (x + c.jitter(0.006), y + c.jitter(0.006));
             let yaw = c.jitter(0.3);
             settle_block(c)?;
-            c.travel([x, y], yaw, -1.0, 0.05)?;
+            c.travel([x, y], yaw, -1.0)?;
             c.go([x, y, 0.05], yaw, -1.0, 0)?;
-            press(c, [x, y], yaw, i)?;
+            c.go([x, y, -0.005], yaw, -1.0, 4)?;
             c.go([x, y, 0.08], yaw, -1.0, 0)?;
         }
         Task::OpenDrawer => {
@@ -377,7 +340,7 @@ fn script(c: &mut Ctl<'_>, task: Task) -> Flow {
             let d = c.obs.drawer_opening();
             let hx = DRAWER_CLOSED_POS[0] + c.jitter(0.01);
             let hy = -0.40 - d;
-            c.travel([hx, hy], FRAC_PI_2, 1.0, -0.10)?;
+            c.travel([hx, hy], FRAC_PI_2, 1.0)?;
             c.go([hx, hy, -0.10], FRAC_PI_2, 1.0, 0)?;
             c.go([hx, hy, -0.10], FRAC_PI_2, -1.0, 8)?;
             let pull = c.rng.random_range(0.19..0.23);
@@ -391,7 +354,8 @@ fn script(c: &mut Ctl<'_>, task: Task) -> Flow {
             let d = c.obs.drawer_opening();
             let hx = DRAWER_CLOSED_POS[0] + c.jitter(0.01);
             let y0 = (-0.47 - d).max(-0.70);
-            c.travel([hx, y0], FRAC_PI_2, -1.0, -0.10)?;
+            c.rise(-1.0)?;
+            c.go([hx, y0, SAFE_Z], FRAC_PI_2, -1.0, 0)?;
             c.go([hx, y0, -0.10], FRAC_PI_2, -1.0, 0)?;
             let end = -0.43 + c.jitter(0.005);
             c.go([hx, end, -0.10], FRAC_PI_2, -1.0, 4)?;
@@ -407,7 +371,7 @@ fn script(c: &mut Ctl<'_>, task: Task) -> Flow {
                 (hx + 0.045, -0.10 + c.jitter(0.01))
             };
             settle_block(c)?;
-            c.travel([x0, -0.05], FRAC_PI_2, -1.0, z)?;
+            c.travel([x0, -0.05], FRAC_PI_2, -1.0)?;
             c.go([x0, -0.05, z], FRAC_PI_2, -1.0, 0)?;
             c.go([x0, 0.075, z], FRAC_PI_2, -1.0, 0)?;
             c.go([x1, 0.075, z], FRAC_PI_2, -1.0, 3)?;
@@ -454,7 +418,7 @@ fn script(c: &mut Ctl<'_>, task: Task) -> Flow {
             let p0 = [b[0] - 0.08 * d[0], b[1] - 0.08 * d[1]];
             let p1 = [b[0] + 0.06 * d[0], b[1] + 0.06 * d[1]];
             let z = 0.085 + c.jitter(0.005);
-            c.travel(p0, yaw, -1.0, z)?;
+            c.travel(p0, yaw, -1.0)?;
             c.go([p0[0], p0[1], z], yaw, -1.0, 0)?;
             c.go([p1[0], p1[1], z], yaw, -1.0, 10)?;
             c.rise(-1.0)?;
@@ -510,7 +474,7 @@ fn script(c: &mut Ctl<'_>, task: Task) -> Flow {
             let o = c.obs;
             let b = o.block_pos();
             let yaw = grasp_yaw(&o);
-            c.travel([b[0], -0.03], yaw, 1.0, 0.10)?;
+            c.travel([b[0], -0.03], yaw, 1.0)?;
             c.go([b[0], -0.03, 0.10], yaw, 1.0, 0)?;
             c.go([b[0], b[1], 0.10], yaw, 1.0, 0)?;
             let b = c.obs.block_pos();

@@ -59,11 +59,11 @@ fn skills_success_rates() {
     );
 }
 
-/// A button press ends on what the observation shows: the light comes on, the button is held
-/// a few steps and released, so the segment's last state shows no light; its goal state
-/// ([`goal_index`]) is the last one that does, and a lasting task's goal is its last state.
+/// A button press is transient: the light comes on while the button is held and goes out when
+/// the skill rises, so the segment's last state shows no light; its goal state
+/// ([`goal_index`]) is the last one that does. A lasting task's goal is its last state.
 #[test]
-fn a_press_ends_on_the_light_and_its_goal_shows_it() {
+fn a_press_goal_is_its_last_lit_state() {
     use belt_playground::Playground;
     use belt_playground::detect::{detect, goal_index};
     use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
@@ -82,14 +82,16 @@ fn a_press_ends_on_the_light_and_its_goal_shows_it() {
             .expect("reset");
         let out = run_skill(&mut env, task, &mut rng, DEFAULT_MAX_STEPS).expect("skill");
         assert!(detect(task, s0.as_slice(), &out.states), "{task}");
-        let lit = out.states.iter().filter(|o| o.light_on(light)).count();
-        assert!((16..=60).contains(&lit), "{task}: light on for {lit} steps");
         assert!(
             !out.states.last().expect("states").light_on(light),
             "{task}"
         );
         let g = goal_index(task, &out.states).expect("a goal");
         assert!(out.states[g].light_on(light), "{task}");
+        assert!(
+            g + 1 < out.steps,
+            "{task}: the press is released before the end"
+        );
         assert!(out.states[g + 1..].iter().all(|o| !o.light_on(light)));
     }
     let start = symbolic::reset_states()
