@@ -71,6 +71,12 @@ pub struct ModelDims {
     /// between them from step to step. Checkpoints without the field see the state alone.
     #[serde(default)]
     pub history: bool,
+    /// The decoder also sees the goal's offset from the state, `x_g - x_t`, in units of one
+    /// step's typical change and clipped at ±10 steps: near the goal a centimetre is a whole
+    /// unit of input instead of a few hundredths, far away the offset saturates.
+    /// Checkpoints without the field do not.
+    #[serde(default)]
+    pub goal_offset: bool,
     /// Channels of the plan-recognition convolutions.
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions.
@@ -105,10 +111,16 @@ impl ModelDims {
         }
     }
 
-    /// Width of the decoder's input: state, goal, latent and, with [`ModelDims::history`],
-    /// the state change.
+    /// Width of the decoder's input: state, goal, latent, then with [`ModelDims::history`] the
+    /// state change and with [`ModelDims::goal_offset`] the goal's offset.
     pub fn decoder_input(&self) -> usize {
-        2 * self.state_dim + self.z_dim() + if self.history { self.state_dim } else { 0 }
+        let extra = usize::from(self.history) + usize::from(self.goal_offset);
+        (2 + extra) * self.state_dim + self.z_dim()
+    }
+
+    /// Whether the decoder's input needs the spread of one step's state change.
+    pub fn uses_step_scale(&self) -> bool {
+        self.history || self.goal_offset
     }
 
     /// Latent size actually used (0 for GCBC).
@@ -323,6 +335,8 @@ pub(crate) struct Batch {
     pub(crate) g: Tensor,
     /// With history: `[N, S]` normalised state changes `x_t - x_{t-1}`.
     pub(crate) dx: Option<Tensor>,
+    /// With a goal offset: `[N, S]` normalised `x_g - x_t`.
+    pub(crate) dg: Option<Tensor>,
     /// `[N, C·A]` target action chunks in `[-1, 1]` (the next `C` actions, step-major).
     pub(crate) a: Tensor,
     /// LMP only: `[N]` window index of each decoder row.
@@ -420,13 +434,18 @@ impl Model {
             _ => (vec![b.x.clone(), b.g.clone()], None),
         };
         let mut dec_in = dec_in;
-        match (&b.dx, self.dims.history) {
-            (Some(dx), true) => dec_in.push(dx.clone()),
-            (None, false) => {}
-            _ => {
-                return Err(LearnError::Config(
-                    "batch and model disagree on the history input".into(),
-                ));
+        for (part, wanted, name) in [
+            (&b.dx, self.dims.history, "history"),
+            (&b.dg, self.dims.goal_offset, "goal offset"),
+        ] {
+            match (part, wanted) {
+                (Some(t), true) => dec_in.push(t.clone()),
+                (None, false) => {}
+                _ => {
+                    return Err(LearnError::Config(format!(
+                        "batch and model disagree on the {name} input"
+                    )));
+                }
             }
         }
         let dec_in = Tensor::cat(&dec_in, 1)?;

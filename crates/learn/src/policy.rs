@@ -200,7 +200,7 @@ pub struct Policy {
     prior: Option<PlainMlp>,
     mean: Vec<f32>,
     inv_std: Vec<f32>,
-    /// With a history input: 1 / the spread of one step's state change.
+    /// With a history or goal-offset input: 1 / the spread of one step's state change.
     inv_delta_std: Option<Vec<f32>>,
 }
 
@@ -260,7 +260,7 @@ impl Policy {
         };
         let mean = get("norm.state_mean", &[s])?;
         let std = get("norm.state_std", &[s])?;
-        let delta_std = if d.history {
+        let delta_std = if d.uses_step_scale() {
             Some(get(crate::train::DELTA_STD_TENSOR, &[s])?)
         } else {
             None
@@ -524,7 +524,8 @@ impl Policy {
         self.normalize(state, &mut sc.input);
         self.normalize(goal, &mut sc.input);
         sc.input.extend_from_slice(z);
-        if let Some(inv) = &self.inv_delta_std {
+        let inv = self.inv_delta_std.as_deref().unwrap_or(&[]);
+        if self.config.dims.history {
             match prev {
                 Some(p) => {
                     self.check("previous state", p.len(), self.state_dim())?;
@@ -538,6 +539,14 @@ impl Policy {
                 }
                 None => sc.input.extend(std::iter::repeat_n(0.0, state.len())),
             }
+        }
+        if self.config.dims.goal_offset {
+            sc.input.extend(
+                goal.iter()
+                    .zip(state)
+                    .zip(inv)
+                    .map(|((g, x), i)| ((g - x) * i).clamp(-DELTA_CLIP, DELTA_CLIP)),
+            );
         }
         let w = self.decoder.width();
         if sc.a.len() < w {
@@ -708,17 +717,19 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         synthetic::write_reaching_play(&tmp.path().join("d"), 4, 40, 10, 2).unwrap();
         let data = PlayData::load(tmp.path().join("d")).unwrap();
-        for (arch, chunk, history) in [
-            (Arch::Gcbc, 1, false),
-            (Arch::Lmp, 1, false),
-            (Arch::Gcbc, 3, false),
-            (Arch::Gcbc, 1, true),
-            (Arch::Lmp, 2, true),
+        for (arch, chunk, history, goal_offset) in [
+            (Arch::Gcbc, 1, false, false),
+            (Arch::Lmp, 1, false, false),
+            (Arch::Gcbc, 3, false, false),
+            (Arch::Gcbc, 1, true, false),
+            (Arch::Lmp, 2, true, true),
+            (Arch::Gcbc, 1, false, true),
         ] {
             let cfg = TrainConfig {
                 arch,
                 chunk,
                 history,
+                goal_offset,
                 hidden: 24,
                 latent_dim: 3,
                 enc_channels: 8,
@@ -728,7 +739,9 @@ mod tests {
                 steps: 3,
                 ..TrainConfig::default()
             };
-            let out = tmp.path().join(format!("{arch:?}-{chunk}-{history}"));
+            let out = tmp
+                .path()
+                .join(format!("{arch:?}-{chunk}-{history}-{goal_offset}"));
             let rep = train_on_data(&cfg, &data, &out, |_| ControlFlow::Continue(())).unwrap();
             let policy = Policy::load(&rep.policy_dir).unwrap();
             let map = checkpoint::load_tensors(&rep.policy_dir.join(WEIGHTS_FILE)).unwrap();
@@ -745,14 +758,20 @@ mod tests {
             policy.normalize(&goal, &mut input);
             input.extend_from_slice(&z);
             assert_eq!(policy.has_history(), history);
-            if history {
-                // The training side's featurisation, from the saved spread.
-                let ds: Vec<f32> = map[crate::train::DELTA_STD_TENSOR]
+            // The training side's featurisation, from the saved spread.
+            let ds = || -> Vec<f32> {
+                map[crate::train::DELTA_STD_TENSOR]
                     .flatten_all()
                     .unwrap()
                     .to_vec1()
-                    .unwrap();
-                crate::train::push_delta(&state, &prev, &ds, &mut input);
+                    .unwrap()
+            };
+            if history {
+                crate::train::push_delta(&state, &prev, &ds(), &mut input);
+                assert!(input[input.len() - 4..].iter().any(|v| v.abs() > 0.1));
+            }
+            if goal_offset {
+                crate::train::push_delta(&goal, &state, &ds(), &mut input);
                 assert!(input[input.len() - 4..].iter().any(|v| v.abs() > 0.1));
             }
             let n = input.len();

@@ -50,6 +50,8 @@ pub struct TrainConfig {
     pub chunk: usize,
     /// Give the decoder the last step's state change (see [`ModelDims::history`]).
     pub history: bool,
+    /// Give the decoder the goal's offset from the state (see [`ModelDims::goal_offset`]).
+    pub goal_offset: bool,
     /// Channels of the plan-recognition convolutions (LMP).
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions (LMP).
@@ -109,6 +111,7 @@ impl Default for TrainConfig {
             shared_mixture: false,
             chunk: 1,
             history: false,
+            goal_offset: false,
             enc_channels: 128,
             enc_kernel: 5,
             enc_convs: 2,
@@ -153,6 +156,7 @@ impl TrainConfig {
             shared_mixture: self.shared_mixture,
             chunk: self.chunk,
             history: self.history,
+            goal_offset: self.goal_offset,
             enc_channels: self.enc_channels,
             enc_kernel: self.enc_kernel,
             enc_convs: self.enc_convs,
@@ -270,7 +274,8 @@ const VAL_SALT: u64 = 0x7a1d_a7e0_0000_0002;
 pub(crate) struct Normalizer {
     pub(crate) mean: Vec<f32>,
     pub(crate) std: Vec<f32>,
-    /// Spread of one step's state change per entry (policies with a history input only).
+    /// Spread of one step's state change per entry (policies with a history or goal-offset
+    /// input only).
     pub(crate) delta_std: Option<Vec<f32>>,
 }
 
@@ -539,6 +544,8 @@ struct Batcher<'a> {
     chunk: usize,
     /// The state-change spread when the decoder has a history input.
     history: Option<&'a [f32]>,
+    /// The same spread when the decoder has a goal-offset input.
+    goal_offset: Option<&'a [f32]>,
     device: &'a Device,
 }
 
@@ -552,6 +559,7 @@ impl Batcher<'_> {
         let mut act = Vec::with_capacity(n * ca);
         let mut win = Vec::with_capacity(n);
         let mut dx = Vec::with_capacity(if self.history.is_some() { n * s } else { 0 });
+        let mut dg = Vec::with_capacity(if self.goal_offset.is_some() { n * s } else { 0 });
         let mut goal = Vec::with_capacity(s);
         for (b, w) in windows.iter().enumerate() {
             goal.clear();
@@ -571,6 +579,10 @@ impl Batcher<'_> {
                     };
                     push_delta(self.data.state(r), self.data.state(prev), ds, &mut dx);
                 }
+                if let Some(ds) = self.goal_offset {
+                    let goal_row = self.data.state(w.goal_row());
+                    push_delta(goal_row, self.data.state(r), ds, &mut dg);
+                }
                 g.extend_from_slice(&goal);
                 for c in 0..self.chunk {
                     self.scale.to_unit(self.data.action(r + c), &mut act);
@@ -585,6 +597,10 @@ impl Batcher<'_> {
             a: Tensor::from_vec(act, (n, ca), dev)?,
             dx: match self.history {
                 Some(_) => Some(Tensor::from_vec(dx, (n, s), dev)?),
+                None => None,
+            },
+            dg: match self.goal_offset {
+                Some(_) => Some(Tensor::from_vec(dg, (n, s), dev)?),
                 None => None,
             },
             win: None,
@@ -786,7 +802,7 @@ pub fn train_on_data(
             })?;
             let model = Model::new(&dims, Source::Load(&map), &device)?;
             let norm = Normalizer::from_tensors(&map, s, &dir.join(WEIGHTS_FILE))?;
-            if dims.history && norm.delta_std.is_none() {
+            if dims.uses_step_scale() && norm.delta_std.is_none() {
                 return Err(LearnError::CorruptCheckpoint {
                     path: dir.join(WEIGHTS_FILE),
                     reason: format!("tensor `{DELTA_STD_TENSOR}` is missing"),
@@ -810,7 +826,7 @@ pub fn train_on_data(
             let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
             let model = Model::new(&dims, Source::Init(&mut init_rng), &device)?;
             let mut norm = Normalizer::fit(data, &train_eps);
-            if dims.history {
+            if dims.uses_step_scale() {
                 norm = norm.with_deltas(data, &train_eps);
             }
             let adam = Adam::new(&model.params.vars, cfg.lr)?;
@@ -826,6 +842,7 @@ pub fn train_on_data(
         steps_per_window: cfg.steps_per_window,
         chunk: cfg.chunk,
         history: norm.delta_std.as_deref().filter(|_| dims.history),
+        goal_offset: norm.delta_std.as_deref().filter(|_| dims.goal_offset),
         device: &device,
     };
     let val_batches: Vec<Batch> = match &val_sampler {
