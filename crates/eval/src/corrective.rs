@@ -195,11 +195,10 @@ fn try_episode(
     }
     let steps = rng.random_range(0..=cfg.max_policy_steps);
     let obs = to_f32(start.as_slice());
-    let mut actor = Actor::new();
     let Some(seen) = roll_towards(
         env,
         policy,
-        &mut actor,
+        Actor::new(),
         &obs,
         &goal,
         steps,

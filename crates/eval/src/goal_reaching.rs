@@ -2,13 +2,14 @@
 //! execution provides the goal state; the policy, given only that goal, must do the task as
 //! judged by the task's detector.
 
+use crate::PolicyStepper;
 use crate::{EvalError, Result};
 use belt_learn::{Actor, Policy};
+use belt_playground::Playground;
 use belt_playground::detect::{detect, goal_index};
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
-use belt_playground::{Action, Playground};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -103,7 +104,7 @@ fn trial(
         let goal = to_f32(scripted.states[g].as_slice());
         let horizon = cfg.min_steps.max(scripted.steps);
         env.restore(&saved)?;
-        let mut actor = match cfg.action {
+        let actor = match cfg.action {
             ActionMode::Sample => Actor::new(),
             ActionMode::Greedy => Actor::greedy(),
         };
@@ -111,7 +112,7 @@ fn trial(
         let Some(states) = roll_towards(
             env,
             policy,
-            &mut actor,
+            actor,
             &obs,
             &goal,
             horizon,
@@ -138,7 +139,7 @@ fn trial(
 pub(crate) fn roll_towards(
     env: &mut Playground,
     policy: &Policy,
-    actor: &mut Actor,
+    actor: Actor,
     start: &[f32],
     goal: &[f32],
     steps: usize,
@@ -147,22 +148,15 @@ pub(crate) fn roll_towards(
 ) -> Result<Option<Vec<belt_playground::Observation>>> {
     let mut obs = start.to_vec();
     let mut z = policy.sample_z(&obs, goal, rng)?;
-    let mut action = vec![0.0f32; policy.action_dim()];
-    let mut a64 = vec![0.0f64; policy.action_dim()];
+    let mut stepper = PolicyStepper::new(policy, actor);
     let mut states = Vec::with_capacity(steps);
     for t in 0..steps {
         if t > 0 && replan_every > 0 && t.is_multiple_of(replan_every) {
             z = policy.sample_z(&obs, goal, rng)?;
-            actor.reset();
+            stepper.reset();
         }
-        actor.act(policy, &obs, goal, &z, rng, &mut action)?;
-        for (d, &v) in a64.iter_mut().zip(&action) {
-            *d = f64::from(v);
-        }
-        let next = match env.step(&Action::from_slice(&a64)?) {
-            Ok(o) => o,
-            Err(belt_playground::PlaygroundError::Unstable { .. }) => return Ok(None),
-            Err(e) => return Err(e.into()),
+        let Some(next) = stepper.step(env, policy, &obs, goal, &z, rng)? else {
+            return Ok(None);
         };
         obs = to_f32(next.as_slice());
         states.push(next);

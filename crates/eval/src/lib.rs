@@ -31,8 +31,59 @@ pub mod rollouts;
 mod error;
 pub use error::{EvalError, Result};
 
-use belt_playground::Playground;
+use belt_learn::{Actor, Policy};
+use belt_playground::{Action, Observation, Playground, PlaygroundError};
+use rand::Rng;
 use rayon::prelude::*;
+
+/// The policy driving MuJoCo one control step at a time: every rollout of belt-eval (the
+/// benchmark, corrective play's prefix, D_π, BELT's simulator edges and executions) steps
+/// through one, so they convert and apply actions and meet instability the same way.
+pub(crate) struct PolicyStepper {
+    actor: Actor,
+    /// The action of the last step.
+    pub(crate) action: Vec<f32>,
+    a64: Vec<f64>,
+}
+
+impl PolicyStepper {
+    pub(crate) fn new(policy: &Policy, actor: Actor) -> Self {
+        let a = policy.action_dim();
+        Self {
+            actor,
+            action: vec![0.0; a],
+            a64: vec![0.0; a],
+        }
+    }
+
+    /// Drops the rest of the actor's chunk (the goal or the latent changed).
+    pub(crate) fn reset(&mut self) {
+        self.actor.reset();
+    }
+
+    /// One step from `obs` towards `goal` with latent `z`: the new observation, or `None`
+    /// when the step made the simulation unstable (the rollout ends there).
+    pub(crate) fn step(
+        &mut self,
+        env: &mut Playground,
+        policy: &Policy,
+        obs: &[f32],
+        goal: &[f32],
+        z: &[f32],
+        rng: &mut impl Rng,
+    ) -> Result<Option<Observation>> {
+        self.actor
+            .act(policy, obs, goal, z, rng, &mut self.action)?;
+        for (d, &v) in self.a64.iter_mut().zip(&self.action) {
+            *d = f64::from(v);
+        }
+        match env.step(&Action::from_slice(&self.a64)?) {
+            Ok(o) => Ok(Some(o)),
+            Err(PlaygroundError::Unstable { .. }) => Ok(None),
+            Err(e) => Err(e.into()),
+        }
+    }
+}
 
 /// Simulates items `0..count` in batches of `batch` on rayon (one environment per worker
 /// task), hands each batch's results to `consume` in item order, and calls

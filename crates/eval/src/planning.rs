@@ -27,12 +27,13 @@ use belt_playground::layout::{OBS_DIM, Observation};
 use belt_playground::skills::start_pose_for;
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
-use belt_playground::{Action, Playground, PlaygroundError, SimState, StartPose};
+use belt_playground::{Playground, SimState, StartPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use crate::PolicyStepper;
 use crate::{EvalError, Result};
 
 /// A node state of BELT on the playground.
@@ -611,18 +612,10 @@ pub fn run_policy(
     mut each: impl FnMut(&Observation),
 ) -> Result<bool> {
     let mut obs: Vec<f32> = start.to_vec();
-    let mut action = vec![0f32; policy.action_dim()];
-    let mut a64 = vec![0f64; policy.action_dim()];
-    let mut actor = Actor::new();
+    let mut stepper = PolicyStepper::new(policy, Actor::new());
     for _ in 0..steps {
-        actor.act(policy, &obs, goal, z, rng, &mut action)?;
-        for (d, &s) in a64.iter_mut().zip(&action) {
-            *d = f64::from(s);
-        }
-        let next = match env.step(&Action::from_slice(&a64)?) {
-            Ok(o) => o,
-            Err(PlaygroundError::Unstable { .. }) => return Ok(false),
-            Err(e) => return Err(e.into()),
+        let Some(next) = stepper.step(env, policy, &obs, goal, z, rng)? else {
+            return Ok(false);
         };
         for (d, &s) in obs.iter_mut().zip(next.as_slice()) {
             *d = s as f32;

@@ -27,10 +27,11 @@ use belt_playground::layout::{OBS_DIM, idx};
 use belt_playground::scene::{DOOR_TRAVEL, DRAWER_TRAVEL, EE_WORKSPACE, MAX_GRIPPER_OPENING};
 use belt_playground::skills::start_pose_for;
 use belt_playground::symbolic::{self, SymState};
-use belt_playground::{Action, Playground, PlaygroundError, StartPose};
+use belt_playground::{Playground, PlaygroundError, StartPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::PolicyStepper;
 use crate::{EvalError, Result};
 
 /// Settings of [`collect_rollouts_with`].
@@ -248,24 +249,15 @@ fn one_rollout(
         let mut states = Vec::with_capacity((horizon as usize + 1) * s);
         let mut actions = Vec::with_capacity(horizon as usize * a);
         states.extend_from_slice(&obs);
-        let mut act = vec![0f32; a];
-        let mut act64 = vec![0f64; a];
-        let mut actor = Actor::new();
+        let mut stepper = PolicyStepper::new(policy, Actor::new());
         let mut unstable = false;
         for _ in 0..horizon {
-            actor.act(policy, &obs, &goal, &z, &mut rng, &mut act)?;
-            for (d, v) in act64.iter_mut().zip(&act) {
-                *d = f64::from(*v);
-            }
-            match env.step(&Action::from_slice(&act64)?) {
-                Ok(o) => obs = to_f32(o.as_slice()),
-                Err(PlaygroundError::Unstable { .. }) => {
-                    unstable = true;
-                    break;
-                }
-                Err(e) => return Err(e.into()),
-            }
-            actions.extend_from_slice(&act);
+            let Some(next) = stepper.step(env, policy, &obs, &goal, &z, &mut rng)? else {
+                unstable = true;
+                break;
+            };
+            obs = to_f32(next.as_slice());
+            actions.extend_from_slice(&stepper.action);
             states.extend_from_slice(&obs);
         }
         if unstable {
