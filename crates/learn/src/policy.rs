@@ -14,7 +14,7 @@ use crate::checkpoint::{self, CheckpointConfig, WEIGHTS_FILE};
 use crate::data::LayoutInfo;
 use crate::error::{LearnError, Result};
 use crate::model::{Arch, LOG_SCALE_MIN, LOGVAR_MAX, LOGVAR_MIN};
-use crate::train::DELTA_CLIP;
+use crate::train::push_delta;
 
 #[derive(Clone)]
 pub(crate) struct Layer {
@@ -184,8 +184,10 @@ impl Actor {
             }
             self.next = 0;
         }
-        self.prev.clear();
-        self.prev.extend_from_slice(state);
+        if policy.has_history() {
+            self.prev.clear();
+            self.prev.extend_from_slice(state);
+        }
         out.copy_from_slice(&self.queue[self.next..self.next + a]);
         self.next += a;
         Ok(())
@@ -200,8 +202,8 @@ pub struct Policy {
     prior: Option<PlainMlp>,
     mean: Vec<f32>,
     inv_std: Vec<f32>,
-    /// With a history or goal-offset input: 1 / the spread of one step's state change.
-    inv_delta_std: Option<Vec<f32>>,
+    /// With a history or goal-offset input: the spread of one step's state change.
+    delta_std: Option<Vec<f32>>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -282,7 +284,7 @@ impl Policy {
         }
         Ok(Self {
             inv_std: std.iter().map(|v| 1.0 / v).collect(),
-            inv_delta_std: delta_std.map(|d| d.iter().map(|v| 1.0 / v).collect()),
+            delta_std,
             mean,
             decoder,
             prior,
@@ -524,29 +526,15 @@ impl Policy {
         self.normalize(state, &mut sc.input);
         self.normalize(goal, &mut sc.input);
         sc.input.extend_from_slice(z);
-        let inv = self.inv_delta_std.as_deref().unwrap_or(&[]);
+        // The same featurisation as training's (`push_delta`); no previous state is no change.
+        let ds = self.delta_std.as_deref().unwrap_or(&[]);
         if self.config.dims.history {
-            match prev {
-                Some(p) => {
-                    self.check("previous state", p.len(), self.state_dim())?;
-                    sc.input.extend(
-                        state
-                            .iter()
-                            .zip(p)
-                            .zip(inv)
-                            .map(|((c, p), i)| ((c - p) * i).clamp(-DELTA_CLIP, DELTA_CLIP)),
-                    );
-                }
-                None => sc.input.extend(std::iter::repeat_n(0.0, state.len())),
-            }
+            let p = prev.unwrap_or(state);
+            self.check("previous state", p.len(), self.state_dim())?;
+            push_delta(state, p, ds, &mut sc.input);
         }
         if self.config.dims.goal_offset {
-            sc.input.extend(
-                goal.iter()
-                    .zip(state)
-                    .zip(inv)
-                    .map(|((g, x), i)| ((g - x) * i).clamp(-DELTA_CLIP, DELTA_CLIP)),
-            );
+            push_delta(goal, state, ds, &mut sc.input);
         }
         let w = self.decoder.width();
         if sc.a.len() < w {
