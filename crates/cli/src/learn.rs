@@ -314,6 +314,10 @@ enum PolicyWhat {
         /// that long. The benchmark's default is 96.
         #[arg(long, default_value_t = 96)]
         min_steps: usize,
+        /// Redraw a Play-LMP's latent plan from the plan proposal every this many steps (0:
+        /// once per trial). GCBC has no latent and ignores it.
+        #[arg(long, default_value_t = 32)]
+        replan_every: usize,
         /// Print `{"arch":..,"tasks":{..},"mean":M}` as the last line.
         #[arg(long)]
         json: bool,
@@ -328,6 +332,7 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
         seed,
         greedy,
         min_steps,
+        replan_every,
         json,
     } = &args.what;
     if *min_steps == 0 {
@@ -344,6 +349,7 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
             ActionMode::Sample
         },
         min_steps: *min_steps,
+        replan_every: *replan_every,
         ..GoalReachingConfig::default()
     };
     let report = policy_check(&policy, &cfg)?;

@@ -116,3 +116,34 @@ fn the_tdc_check_runs_on_fresh_data_without_a_data_folder() {
     assert!((0.0..=1.0).contains(&acc), "{acc}");
     assert!(v["within_one_bin"].as_f64().unwrap() >= acc);
 }
+
+#[test]
+fn the_policy_check_reports_every_task_and_repeats_itself() {
+    let args = [
+        "policy",
+        "check",
+        "--model",
+        "models/policy",
+        "--trials",
+        "1",
+        "--seed",
+        "4",
+        "--replan-every",
+        "8",
+        "--json",
+    ];
+    let out = belt(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = last_json(&out);
+    assert_eq!(v["arch"], "lmp");
+    let tasks = v["tasks"].as_object().unwrap();
+    assert_eq!(tasks.len(), 18);
+    assert!(tasks.values().all(|t| t["trials"] == 1));
+    let mean = v["mean"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&mean), "{mean}");
+    // The same seed gives the same bytes.
+    assert_eq!(belt(&args).stdout, out.stdout);
+    let out = belt(&["policy", "check", "--model", "models/policy", "--min-steps", "0"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("--min-steps"), "{}", stderr(&out));
+}
