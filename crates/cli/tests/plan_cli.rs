@@ -143,7 +143,14 @@ fn the_policy_check_reports_every_task_and_repeats_itself() {
     assert!((0.0..=1.0).contains(&mean), "{mean}");
     // The same seed gives the same bytes.
     assert_eq!(belt(&args).stdout, out.stdout);
-    let out = belt(&["policy", "check", "--model", "models/policy", "--min-steps", "0"]);
+    let out = belt(&[
+        "policy",
+        "check",
+        "--model",
+        "models/policy",
+        "--min-steps",
+        "0",
+    ]);
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("--min-steps"), "{}", stderr(&out));
 }

@@ -413,9 +413,11 @@ impl Model {
         self.prior.as_ref().map(|m| m.forward(input)).transpose()
     }
 
-    pub(crate) fn loss(&self, b: &Batch, beta: f64) -> Result<Loss> {
+    /// Action NLL + `beta` KL(q ‖ p); with `kl_balance = Some(a)` the KL's gradient reaches
+    /// the prior with weight `a` and the recogniser with `1 - a` (its value is the same).
+    pub(crate) fn loss(&self, b: &Batch, beta: f64, kl_balance: Option<f64>) -> Result<Loss> {
         let z = self.dims.z_dim();
-        let (dec_in, kl) = match (&self.encoder, &self.prior) {
+        let (dec_in, kl, kl_train) = match (&self.encoder, &self.prior) {
             (Some(enc), Some(prior)) => {
                 let (Some(windows), Some(prior_in), Some(eps), Some(win)) =
                     (&b.windows, &b.prior_in, &b.eps, &b.win)
@@ -428,10 +430,14 @@ impl Model {
                 let (mu_p, lv_p) = split_gaussian(&p, z)?;
                 let zs = (&mu_q + (lv_q.affine(0.5, 0.0)?.exp()? * eps)?)?;
                 let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
+                let kl_train = match kl_balance {
+                    None => kl.clone(),
+                    Some(a) => balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, a)?,
+                };
                 let zr = zs.contiguous()?.index_select(win, 0)?;
-                (vec![b.x.clone(), b.g.clone(), zr], Some(kl))
+                (vec![b.x.clone(), b.g.clone(), zr], Some(kl), Some(kl_train))
             }
-            _ => (vec![b.x.clone(), b.g.clone()], None),
+            _ => (vec![b.x.clone(), b.g.clone()], None, None),
         };
         let mut dec_in = dec_in;
         for (part, wanted, name) in [
@@ -458,7 +464,7 @@ impl Model {
             self.dims.shared_mixture,
             self.dims.chunk,
         )?;
-        let total = match &kl {
+        let total = match &kl_train {
             Some(kl) => (&nll + kl.affine(beta, 0.0)?)?,
             None => nll.clone(),
         };
@@ -493,6 +499,20 @@ fn gaussian_kl(mu_q: &Tensor, lv_q: &Tensor, mu_p: &Tensor, lv_p: &Tensor) -> Re
     let ratio = ((lv_q.exp()? + diff2)? * lv_p.neg()?.exp()?)?;
     let per = ((lv_p - lv_q)? + ratio)?.affine(0.5, -0.5)?;
     Ok(per.sum(1)?.mean_all()?)
+}
+
+/// KL(q ‖ p) whose gradient moves p with weight `a` and q with `1 - a` (KL balancing); its
+/// value is KL(q ‖ p).
+fn balanced_kl(
+    mu_q: &Tensor,
+    lv_q: &Tensor,
+    mu_p: &Tensor,
+    lv_p: &Tensor,
+    a: f64,
+) -> Result<Tensor> {
+    let to_p = gaussian_kl(&mu_q.detach(), &lv_q.detach(), mu_p, lv_p)?;
+    let to_q = gaussian_kl(mu_q, lv_q, &mu_p.detach(), &lv_p.detach())?;
+    Ok((to_p.affine(a, 0.0)? + to_q.affine(1.0 - a, 0.0)?)?)
 }
 
 fn softplus(x: &Tensor) -> Result<Tensor> {
@@ -571,6 +591,50 @@ pub(crate) fn modl_nll(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// KL balancing keeps the KL's value and splits its gradient: `a` of it reaches the prior,
+    /// `1 - a` the recogniser.
+    #[test]
+    fn kl_balancing_splits_the_gradient_and_keeps_the_value() {
+        let dev = Device::Cpu;
+        let var = |f: fn(f32) -> f32| {
+            let v: Vec<f32> = (0..6).map(|i| f(i as f32)).collect();
+            candle_core::Var::from_tensor(&Tensor::from_vec(v, (2, 3), &dev).unwrap()).unwrap()
+        };
+        let mu_q = var(|i| (i * 0.7).sin());
+        let lv_q = var(|i| -0.5 + 0.1 * i);
+        let mu_p = var(|i| (i * 0.3).cos());
+        let lv_p = var(|i| 0.2 - 0.05 * i);
+        let vars = [&mu_q, &lv_q, &mu_p, &lv_p];
+        let grads = |kl: &Tensor| {
+            let g = kl.backward().unwrap();
+            vars.map(|v| {
+                g.get(v)
+                    .unwrap()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1::<f32>()
+                    .unwrap()
+            })
+        };
+        let plain = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p).unwrap();
+        let bal = balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, 0.8).unwrap();
+        let (pv, bv) = (
+            plain.to_scalar::<f32>().unwrap(),
+            bal.to_scalar::<f32>().unwrap(),
+        );
+        assert!(pv > 0.1 && (pv - bv).abs() < 1e-6, "{pv} vs {bv}");
+        let (gp, gb) = (grads(&plain), grads(&bal));
+        for (k, w) in [(0, 0.2f32), (1, 0.2), (2, 0.8), (3, 0.8)] {
+            assert!(
+                gp[k].iter().any(|g| g.abs() > 1e-3),
+                "var {k} has no gradient"
+            );
+            for (p, b) in gp[k].iter().zip(&gb[k]) {
+                assert!((w * p - b).abs() < 1e-6, "var {k}: {b} vs {w} x {p}");
+            }
+        }
+    }
 
     /// One component: the shared and per-entry heads are the same distribution.
     #[test]

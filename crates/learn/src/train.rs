@@ -60,6 +60,10 @@ pub struct TrainConfig {
     pub enc_convs: usize,
     /// Weight of the KL term (LMP).
     pub beta: f64,
+    /// KL balancing (LMP; Hafner et al. 2021, used for play by HULC): the plan proposal is
+    /// pulled towards the plan recogniser with weight `a` and the recogniser towards the
+    /// proposal with `1 - a`, `0 < a < 1`. `None`: the plain KL, which moves both at once.
+    pub kl_balance: Option<f64>,
     /// Shortest relabeled window.
     pub window_min: usize,
     /// Longest relabeled window.
@@ -116,6 +120,7 @@ impl Default for TrainConfig {
             enc_kernel: 5,
             enc_convs: 2,
             beta: 0.01,
+            kl_balance: None,
             window_min: 32,
             window_max: 64,
             batch: 64,
@@ -200,6 +205,11 @@ impl TrainConfig {
         }
         if !(self.beta >= 0.0 && self.beta.is_finite()) {
             return bad(format!("beta must be >= 0, got {}", self.beta));
+        }
+        if let Some(a) = self.kl_balance
+            && !(a > 0.0 && a < 1.0)
+        {
+            return bad(format!("kl_balance must be in (0, 1), got {a}"));
         }
         if !(0.0..1.0).contains(&self.val_fraction) {
             return bad(format!(
@@ -895,7 +905,7 @@ pub fn train_on_data(
         let mut rng = step_rng(cfg.seed, step);
         let windows = train_sampler.sample_batch(cfg.batch, &mut rng);
         let batch = batcher.build(&windows, &mut rng)?;
-        let loss = model.loss(&batch, cfg.beta)?;
+        let loss = model.loss(&batch, cfg.beta, cfg.kl_balance)?;
         let mut value = loss.total.to_scalar::<f32>()?;
         if cfg.debug_nan_at_step == Some(step + 1) {
             value = f32::NAN;
@@ -925,7 +935,12 @@ pub fn train_on_data(
             if !val_batches.is_empty() {
                 let mut tot = 0f64;
                 for vb in &val_batches {
-                    tot += f64::from(model.loss(vb, cfg.beta)?.total.to_scalar::<f32>()?);
+                    tot += f64::from(
+                        model
+                            .loss(vb, cfg.beta, cfg.kl_balance)?
+                            .total
+                            .to_scalar::<f32>()?,
+                    );
                 }
                 last_val = Some((tot / val_batches.len() as f64) as f32);
                 val_now = last_val;
@@ -1077,5 +1092,23 @@ mod tests {
         };
         let e = bad.validate().unwrap_err().to_string();
         assert!(e.contains("lr_final must be in [0, lr"), "{e}");
+    }
+
+    /// A KL balance outside (0, 1) is refused with the accepted range; inside it is taken.
+    #[test]
+    fn kl_balance_must_lie_strictly_between_zero_and_one() {
+        for a in [0.0, 1.0, 1.5, f64::NAN] {
+            let cfg = TrainConfig {
+                kl_balance: Some(a),
+                ..TrainConfig::default()
+            };
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("kl_balance must be in (0, 1)"), "{a}: {e}");
+        }
+        let cfg = TrainConfig {
+            kl_balance: Some(0.8),
+            ..TrainConfig::default()
+        };
+        assert!(cfg.validate().is_ok());
     }
 }
