@@ -1025,9 +1025,16 @@ impl Tdc {
             *hk = (a + b).max(0.0);
         }
         let p = h.len();
+        if p % 8 == 0 && self.w2.len() == NUM_BINS * p {
+            dots_by_bin(&self.w2, h, out);
+        } else {
+            for (c, o) in out.iter_mut().enumerate() {
+                *o = dot(&self.w2[c * p..(c + 1) * p], h);
+            }
+        }
         let mut max = f32::NEG_INFINITY;
-        for (c, (o, b)) in out.iter_mut().zip(&self.b2).enumerate() {
-            *o = dot(&self.w2[c * p..(c + 1) * p], h) + b;
+        for (o, b) in out.iter_mut().zip(&self.b2) {
+            *o += b;
             max = max.max(*o);
         }
         let mut sum = 0.0;
@@ -1078,6 +1085,27 @@ impl Tdc {
                 .for_each(run);
         }
         Ok(())
+    }
+}
+
+/// `out[c] = dot(w[c·p..(c+1)·p], h)` for every bin `c` at once (`p = h.len()`, a multiple
+/// of 8): each bin sums in [`dot`]'s order (eight lanes, then lane by lane), so the bits are
+/// the same, but the bins' ten accumulations run side by side instead of one after another
+/// (one chain of dependent adds per bin was the pass's bottleneck).
+#[inline(always)]
+fn dots_by_bin(w: &[f32], h: &[f32], out: &mut [f32; NUM_BINS]) {
+    let p = h.len();
+    let mut acc = [[0f32; 8]; NUM_BINS];
+    for (i, hx) in h.chunks_exact(8).enumerate() {
+        for (c, a) in acc.iter_mut().enumerate() {
+            let wx = &w[c * p + i * 8..c * p + i * 8 + 8];
+            for l in 0..8 {
+                a[l] += wx[l] * hx[l];
+            }
+        }
+    }
+    for (o, a) in out.iter_mut().zip(&acc) {
+        *o = a.iter().sum::<f32>();
     }
 }
 
@@ -1206,6 +1234,24 @@ fn argmax(p: &[f32; NUM_BINS]) -> usize {
 mod tests {
     use super::*;
     use crate::synthetic;
+
+    /// The bins' interleaved dot products are bit for bit the one-bin-at-a-time ones.
+    #[test]
+    fn dots_by_bin_are_the_same_bits_as_one_dot_per_bin() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for p in [8, 64, 128] {
+            let w: Vec<f32> = (0..NUM_BINS * p)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let h: Vec<f32> = (0..p).map(|_| rng.random_range(0.0..2.0)).collect();
+            let mut out = [0f32; NUM_BINS];
+            dots_by_bin(&w, &h, &mut out);
+            for (c, o) in out.iter().enumerate() {
+                let one = dot(&w[c * p..(c + 1) * p], &h);
+                assert_eq!(o.to_bits(), one.to_bits(), "p {p} bin {c}: {o} vs {one}");
+            }
+        }
+    }
 
     fn tiny_cfg() -> TdcConfig {
         TdcConfig {
