@@ -832,6 +832,9 @@ pub struct Tdc {
     b1: Vec<f32>,
     /// `NUM_BINS × pair_hidden`.
     w2: Vec<f32>,
+    /// `w2` in blocks of eight hidden units, `[pair_hidden / 8][NUM_BINS][8]`, for
+    /// [`dots_by_bin`] (empty when `pair_hidden` is not a multiple of 8).
+    w2_blocked: Vec<f32>,
     b2: [f32; NUM_BINS],
     mean: Vec<f32>,
     inv_std: Vec<f32>,
@@ -894,9 +897,11 @@ impl Tdc {
         let mut b2 = [0f32; NUM_BINS];
         b2.copy_from_slice(&b2v);
         let std = get("norm.state_std", &[d.state_dim])?;
+        let w2 = get("tdc.head.l1.w", &[NUM_BINS, p])?;
         Ok(Self {
             b1: get("tdc.head.l0.b", &[p])?,
-            w2: get("tdc.head.l1.w", &[NUM_BINS, p])?,
+            w2_blocked: block_bins(&w2, p),
+            w2,
             mean: get("norm.state_mean", &[d.state_dim])?,
             inv_std: std.iter().map(|v| 1.0 / v).collect(),
             w1e,
@@ -1025,8 +1030,8 @@ impl Tdc {
             *hk = (a + b).max(0.0);
         }
         let p = h.len();
-        if p % 8 == 0 && self.w2.len() == NUM_BINS * p {
-            dots_by_bin(&self.w2, h, out);
+        if !self.w2_blocked.is_empty() {
+            dots_by_bin(&self.w2_blocked, h, out);
         } else {
             for (c, o) in out.iter_mut().enumerate() {
                 *o = dot(&self.w2[c * p..(c + 1) * p], h);
@@ -1039,7 +1044,8 @@ impl Tdc {
         }
         let mut sum = 0.0;
         for o in out.iter_mut() {
-            *o = (*o - max).exp();
+            let x = *o - max;
+            *o = if x < EXP_ZERO_BELOW { 0.0 } else { x.exp() };
             sum += *o;
         }
         let inv = 1.0 / sum;
@@ -1088,17 +1094,37 @@ impl Tdc {
     }
 }
 
-/// `out[c] = dot(w[c·p..(c+1)·p], h)` for every bin `c` at once (`p = h.len()`, a multiple
-/// of 8): each bin sums in [`dot`]'s order (eight lanes, then lane by lane), so the bits are
-/// the same, but the bins' ten accumulations run side by side instead of one after another
-/// (one chain of dependent adds per bin was the pass's bottleneck).
+/// `-0x1.9d1d9ep6 = ln 2^-149`: below it `exp(x)` is at most the smallest subnormal `f32`
+/// (+0 below `ln 2^-150`), and glibc computes it on a slow path that sets `errno`. The pair
+/// head takes +0 there: a probability under 1.5e-45 beside one of at least 0.1.
+const EXP_ZERO_BELOW: f32 = f32::from_bits(0xc2ce_8ecf);
+
+/// `w` (`NUM_BINS × p`, row-major) regrouped for [`dots_by_bin`]: `[p / 8][NUM_BINS][8]`;
+/// empty when `p` is not a multiple of 8.
+fn block_bins(w: &[f32], p: usize) -> Vec<f32> {
+    if p == 0 || p % 8 != 0 || w.len() != NUM_BINS * p {
+        return Vec::new();
+    }
+    let mut out = Vec::with_capacity(w.len());
+    for i in 0..p / 8 {
+        for c in 0..NUM_BINS {
+            out.extend_from_slice(&w[c * p + i * 8..c * p + i * 8 + 8]);
+        }
+    }
+    out
+}
+
+/// `out[c] = dot(w[c], h)` for every bin `c` at once, from the [`block_bins`] layout: each bin
+/// sums in [`dot`]'s order (eight lanes, then lane by lane), so the bits are the same, but the
+/// bins' ten accumulations run side by side over contiguous weights instead of one after
+/// another (one chain of dependent adds per bin).
 #[inline(always)]
-fn dots_by_bin(w: &[f32], h: &[f32], out: &mut [f32; NUM_BINS]) {
-    let p = h.len();
+fn dots_by_bin(blocked: &[f32], h: &[f32], out: &mut [f32; NUM_BINS]) {
     let mut acc = [[0f32; 8]; NUM_BINS];
-    for (i, hx) in h.chunks_exact(8).enumerate() {
-        for (c, a) in acc.iter_mut().enumerate() {
-            let wx = &w[c * p + i * 8..c * p + i * 8 + 8];
+    for (hx, block) in h.chunks_exact(8).zip(blocked.chunks_exact(8 * NUM_BINS)) {
+        let hx: &[f32; 8] = hx.try_into().expect("chunks of 8");
+        for (a, wx) in acc.iter_mut().zip(block.chunks_exact(8)) {
+            let wx: &[f32; 8] = wx.try_into().expect("chunks of 8");
             for l in 0..8 {
                 a[l] += wx[l] * hx[l];
             }
@@ -1235,6 +1261,14 @@ mod tests {
     use super::*;
     use crate::synthetic;
 
+    /// Below `EXP_ZERO_BELOW` the exponential is at most the smallest subnormal.
+    #[test]
+    fn exp_is_at_most_the_smallest_subnormal_below_the_threshold() {
+        assert!((EXP_ZERO_BELOW - (2f32.powi(-149)).ln()).abs() < 1e-4);
+        assert!(f64::from(EXP_ZERO_BELOW.next_down()).exp() < f64::from(f32::from_bits(1)));
+        assert!(f64::from(EXP_ZERO_BELOW.next_up()).exp() >= f64::from(f32::from_bits(1)) * 0.999);
+    }
+
     /// The bins' interleaved dot products are bit for bit the one-bin-at-a-time ones.
     #[test]
     fn dots_by_bin_are_the_same_bits_as_one_dot_per_bin() {
@@ -1245,7 +1279,7 @@ mod tests {
                 .collect();
             let h: Vec<f32> = (0..p).map(|_| rng.random_range(0.0..2.0)).collect();
             let mut out = [0f32; NUM_BINS];
-            dots_by_bin(&w, &h, &mut out);
+            dots_by_bin(&block_bins(&w, p), &h, &mut out);
             for (c, o) in out.iter().enumerate() {
                 let one = dot(&w[c * p..(c + 1) * p], &h);
                 assert_eq!(o.to_bits(), one.to_bits(), "p {p} bin {c}: {o} vs {one}");
