@@ -77,6 +77,13 @@ pub struct ModelDims {
     /// Checkpoints without the field do not.
     #[serde(default)]
     pub goal_offset: bool,
+    /// Relative inputs: for each pair `[a, b]` of state entries the decoder also sees
+    /// `x_t[a] - x_t[b]` in units of one step's typical change of entry `b`, clipped at ±10
+    /// steps (the featurisation of [`ModelDims::goal_offset`]), e.g. the block's position
+    /// from the gripper's: within a few centimetres of the block a millimetre is a tenth of a
+    /// unit of input instead of a few thousandths. Checkpoints without the field have none.
+    #[serde(default)]
+    pub offsets: Vec<[usize; 2]>,
     /// Channels of the plan-recognition convolutions.
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions.
@@ -112,15 +119,16 @@ impl ModelDims {
     }
 
     /// Width of the decoder's input: state, goal, latent, then with [`ModelDims::history`] the
-    /// state change and with [`ModelDims::goal_offset`] the goal's offset.
+    /// state change, with [`ModelDims::goal_offset`] the goal's offset, and the
+    /// [`ModelDims::offsets`].
     pub fn decoder_input(&self) -> usize {
         let extra = usize::from(self.history) + usize::from(self.goal_offset);
-        (2 + extra) * self.state_dim + self.z_dim()
+        (2 + extra) * self.state_dim + self.z_dim() + self.offsets.len()
     }
 
     /// Whether the decoder's input needs the spread of one step's state change.
     pub fn uses_step_scale(&self) -> bool {
-        self.history || self.goal_offset
+        self.history || self.goal_offset || !self.offsets.is_empty()
     }
 
     /// Latent size actually used (0 for GCBC).
@@ -144,6 +152,16 @@ impl ModelDims {
         }
         if self.chunk == 0 {
             return bad("chunk (actions per decoder call) must be at least 1");
+        }
+        if let Some([a, b]) = self
+            .offsets
+            .iter()
+            .find(|p| p[0] >= self.state_dim || p[1] >= self.state_dim || p[0] == p[1])
+        {
+            return Err(LearnError::Config(format!(
+                "offset [{a}, {b}] must name two different state entries below {}",
+                self.state_dim
+            )));
         }
         if self.arch == Arch::Lmp
             && (self.latent_dim == 0
@@ -337,6 +355,8 @@ pub(crate) struct Batch {
     pub(crate) dx: Option<Tensor>,
     /// With a goal offset: `[N, S]` normalised `x_g - x_t`.
     pub(crate) dg: Option<Tensor>,
+    /// With [`ModelDims::offsets`]: `[N, K]` normalised `x_t[a] - x_t[b]` per pair.
+    pub(crate) rel: Option<Tensor>,
     /// `[N, C·A]` target action chunks in `[-1, 1]` (the next `C` actions, step-major).
     pub(crate) a: Tensor,
     /// LMP only: `[N]` window index of each decoder row.
@@ -443,6 +463,7 @@ impl Model {
         for (part, wanted, name) in [
             (&b.dx, self.dims.history, "history"),
             (&b.dg, self.dims.goal_offset, "goal offset"),
+            (&b.rel, !self.dims.offsets.is_empty(), "offsets"),
         ] {
             match (part, wanted) {
                 (Some(t), true) => dec_in.push(t.clone()),

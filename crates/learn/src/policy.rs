@@ -14,7 +14,7 @@ use crate::checkpoint::{self, CheckpointConfig, WEIGHTS_FILE};
 use crate::data::LayoutInfo;
 use crate::error::{LearnError, Result};
 use crate::model::{Arch, LOG_SCALE_MIN, LOGVAR_MAX, LOGVAR_MIN};
-use crate::train::push_delta;
+use crate::train::{push_delta, push_offsets};
 
 #[derive(Clone)]
 pub(crate) struct Layer {
@@ -536,6 +536,7 @@ impl Policy {
         if self.config.dims.goal_offset {
             push_delta(goal, state, ds, &mut sc.input);
         }
+        push_offsets(state, &self.config.dims.offsets, ds, &mut sc.input);
         let w = self.decoder.width();
         if sc.a.len() < w {
             sc.a.resize(w, 0.0);
@@ -705,19 +706,28 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         synthetic::write_reaching_play(&tmp.path().join("d"), 4, 40, 10, 2).unwrap();
         let data = PlayData::load(tmp.path().join("d")).unwrap();
-        for (arch, chunk, history, goal_offset) in [
-            (Arch::Gcbc, 1, false, false),
-            (Arch::Lmp, 1, false, false),
-            (Arch::Gcbc, 3, false, false),
-            (Arch::Gcbc, 1, true, false),
-            (Arch::Lmp, 2, true, true),
-            (Arch::Gcbc, 1, false, true),
+        let names = &data.sidecar.meta.layout.names;
+        // The first entry from the second, and the third from the first.
+        let pairs = vec![
+            [names[0].clone(), names[1].clone()],
+            [names[2].clone(), names[0].clone()],
+        ];
+        for (arch, chunk, history, goal_offset, rel) in [
+            (Arch::Gcbc, 1, false, false, false),
+            (Arch::Lmp, 1, false, false, false),
+            (Arch::Gcbc, 3, false, false, false),
+            (Arch::Gcbc, 1, true, false, false),
+            (Arch::Lmp, 2, true, true, false),
+            (Arch::Gcbc, 1, false, true, false),
+            (Arch::Gcbc, 1, false, false, true),
+            (Arch::Lmp, 1, true, true, true),
         ] {
             let cfg = TrainConfig {
                 arch,
                 chunk,
                 history,
                 goal_offset,
+                offsets: if rel { pairs.clone() } else { Vec::new() },
                 hidden: 24,
                 latent_dim: 3,
                 enc_channels: 8,
@@ -729,7 +739,7 @@ mod tests {
             };
             let out = tmp
                 .path()
-                .join(format!("{arch:?}-{chunk}-{history}-{goal_offset}"));
+                .join(format!("{arch:?}-{chunk}-{history}-{goal_offset}-{rel}"));
             let rep = train_on_data(&cfg, &data, &out, |_| ControlFlow::Continue(())).unwrap();
             let policy = Policy::load(&rep.policy_dir).unwrap();
             let map = checkpoint::load_tensors(&rep.policy_dir.join(WEIGHTS_FILE)).unwrap();
@@ -761,6 +771,14 @@ mod tests {
             if goal_offset {
                 crate::train::push_delta(&goal, &state, &ds(), &mut input);
                 assert!(input[input.len() - 4..].iter().any(|v| v.abs() > 0.1));
+            }
+            if rel {
+                assert_eq!(policy.config.dims.offsets, vec![[0, 1], [2, 0]]);
+                let ds = ds();
+                for [a, b] in [[0, 1], [2, 0]] {
+                    input.push(((state[a] - state[b]) / ds[b]).clamp(-10.0, 10.0));
+                }
+                assert!(input[input.len() - 2..].iter().all(|v| v.abs() > 0.1));
             }
             let n = input.len();
             let t = Tensor::from_vec(input.clone(), (1, n), &Device::Cpu).unwrap();

@@ -52,6 +52,9 @@ pub struct TrainConfig {
     pub history: bool,
     /// Give the decoder the goal's offset from the state (see [`ModelDims::goal_offset`]).
     pub goal_offset: bool,
+    /// Relative inputs by state field name, `[a, b]` giving `x[a] - x[b]` (see
+    /// [`ModelDims::offsets`]), e.g. `[["block_pos.x", "ee_pos.x"], ...]`.
+    pub offsets: Vec<[String; 2]>,
     /// Channels of the plan-recognition convolutions (LMP).
     pub enc_channels: usize,
     /// Kernel size of the plan-recognition convolutions (LMP).
@@ -116,6 +119,7 @@ impl Default for TrainConfig {
             chunk: 1,
             history: false,
             goal_offset: false,
+            offsets: Vec::new(),
             enc_channels: 128,
             enc_kernel: 5,
             enc_convs: 2,
@@ -143,9 +147,24 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
-    /// The network sizes this configuration gives for the data's dimensions.
-    pub fn dims(&self, state_dim: usize, action_dim: usize) -> ModelDims {
-        ModelDims {
+    /// The network sizes this configuration gives for data whose state fields are called
+    /// `names`; an offset naming a field the layout lacks is an error.
+    pub fn dims(&self, names: &[String], action_dim: usize) -> Result<ModelDims> {
+        let find = |n: &String| {
+            names.iter().position(|m| m == n).ok_or_else(|| {
+                LearnError::Config(format!(
+                    "offset field `{n}` is not in the data's state layout (fields: {})",
+                    names.join(", ")
+                ))
+            })
+        };
+        let offsets = self
+            .offsets
+            .iter()
+            .map(|[a, b]| Ok([find(a)?, find(b)?]))
+            .collect::<Result<Vec<_>>>()?;
+        let state_dim = names.len();
+        Ok(ModelDims {
             arch: self.arch,
             state_dim,
             action_dim,
@@ -162,10 +181,11 @@ impl TrainConfig {
             chunk: self.chunk,
             history: self.history,
             goal_offset: self.goal_offset,
+            offsets,
             enc_channels: self.enc_channels,
             enc_kernel: self.enc_kernel,
             enc_convs: self.enc_convs,
-        }
+        })
     }
 
     /// The fields that must match for a run to resume another: everything except the step
@@ -300,6 +320,16 @@ pub(crate) fn push_delta(cur: &[f32], prev: &[f32], delta_std: &[f32], out: &mut
             .zip(prev)
             .zip(delta_std)
             .map(|((c, p), s)| ((c - p) / s).clamp(-DELTA_CLIP, DELTA_CLIP)),
+    );
+}
+
+/// Writes the relative inputs of [`ModelDims::offsets`]: `(x[a] - x[b]) / delta_std[b]` per
+/// pair, clipped as [`push_delta`] clips.
+pub(crate) fn push_offsets(x: &[f32], pairs: &[[usize; 2]], delta_std: &[f32], out: &mut Vec<f32>) {
+    out.extend(
+        pairs
+            .iter()
+            .map(|&[a, b]| ((x[a] - x[b]) / delta_std[b]).clamp(-DELTA_CLIP, DELTA_CLIP)),
     );
 }
 
@@ -556,6 +586,8 @@ struct Batcher<'a> {
     history: Option<&'a [f32]>,
     /// The same spread when the decoder has a goal-offset input.
     goal_offset: Option<&'a [f32]>,
+    /// The pairs of [`ModelDims::offsets`] and the spread, when there are any.
+    offsets: Option<(&'a [[usize; 2]], &'a [f32])>,
     device: &'a Device,
 }
 
@@ -570,6 +602,8 @@ impl Batcher<'_> {
         let mut win = Vec::with_capacity(n);
         let mut dx = Vec::with_capacity(if self.history.is_some() { n * s } else { 0 });
         let mut dg = Vec::with_capacity(if self.goal_offset.is_some() { n * s } else { 0 });
+        let k = self.offsets.map_or(0, |(p, _)| p.len());
+        let mut rel = Vec::with_capacity(n * k);
         let mut goal = Vec::with_capacity(s);
         for (b, w) in windows.iter().enumerate() {
             goal.clear();
@@ -593,6 +627,9 @@ impl Batcher<'_> {
                     let goal_row = self.data.state(w.goal_row());
                     push_delta(goal_row, self.data.state(r), ds, &mut dg);
                 }
+                if let Some((pairs, ds)) = self.offsets {
+                    push_offsets(self.data.state(r), pairs, ds, &mut rel);
+                }
                 g.extend_from_slice(&goal);
                 for c in 0..self.chunk {
                     self.scale.to_unit(self.data.action(r + c), &mut act);
@@ -611,6 +648,10 @@ impl Batcher<'_> {
             },
             dg: match self.goal_offset {
                 Some(_) => Some(Tensor::from_vec(dg, (n, s), dev)?),
+                None => None,
+            },
+            rel: match self.offsets {
+                Some(_) => Some(Tensor::from_vec(rel, (n, k), dev)?),
                 None => None,
             },
             win: None,
@@ -755,9 +796,16 @@ pub fn train_on_data(
     let start = Instant::now();
     let device = make_device(cfg)?;
     let (s, a) = (data.state_dim(), data.action_dim());
-    let dims = cfg.dims(s, a);
-    dims.validate()?;
     let meta = &data.sidecar.meta;
+    if meta.layout.names.len() != s {
+        return Err(LearnError::Shape {
+            what: "state layout names of the data".into(),
+            expected: s.to_string(),
+            actual: meta.layout.names.len().to_string(),
+        });
+    }
+    let dims = cfg.dims(&meta.layout.names, a)?;
+    dims.validate()?;
     let scale = ActionScale {
         low: cfg
             .action_low
@@ -853,6 +901,11 @@ pub fn train_on_data(
         chunk: cfg.chunk,
         history: norm.delta_std.as_deref().filter(|_| dims.history),
         goal_offset: norm.delta_std.as_deref().filter(|_| dims.goal_offset),
+        offsets: norm
+            .delta_std
+            .as_deref()
+            .filter(|_| !dims.offsets.is_empty())
+            .map(|ds| (&dims.offsets[..], ds)),
         device: &device,
     };
     let val_batches: Vec<Batch> = match &val_sampler {
@@ -1110,5 +1163,41 @@ mod tests {
             ..TrainConfig::default()
         };
         assert!(cfg.validate().is_ok());
+    }
+
+    /// Offsets are resolved by field name; a name the layout lacks, or a pair naming one entry
+    /// twice, is refused naming what is accepted.
+    #[test]
+    fn offsets_are_resolved_by_field_name() {
+        let names: Vec<String> = ["px", "py", "pz"].iter().map(|s| s.to_string()).collect();
+        let pair = |a: &str, b: &str| [a.to_string(), b.to_string()];
+        let cfg = TrainConfig {
+            offsets: vec![pair("pz", "px"), pair("py", "px")],
+            ..TrainConfig::default()
+        };
+        let dims = cfg.dims(&names, 2).unwrap();
+        assert_eq!(dims.offsets, vec![[2, 0], [1, 0]]);
+        assert_eq!(dims.decoder_input(), 2 * 3 + 16 + 2);
+        assert!(dims.uses_step_scale() && dims.validate().is_ok());
+        let unknown = TrainConfig {
+            offsets: vec![pair("block.x", "px")],
+            ..TrainConfig::default()
+        };
+        let e = unknown.dims(&names, 2).unwrap_err().to_string();
+        assert!(
+            e.contains("`block.x` is not in") && e.contains("px, py, pz"),
+            "{e}"
+        );
+        let same = TrainConfig {
+            offsets: vec![pair("py", "py")],
+            ..TrainConfig::default()
+        };
+        let e = same
+            .dims(&names, 2)
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("two different state entries"), "{e}");
     }
 }
