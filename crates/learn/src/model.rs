@@ -449,9 +449,11 @@ impl Model {
                 let (mu_q, lv_q) = split_gaussian(&q, z)?;
                 let (mu_p, lv_p) = split_gaussian(&p, z)?;
                 let zs = (&mu_q + (lv_q.affine(0.5, 0.0)?.exp()? * eps)?)?;
-                let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
-                let kl_train = match kl_balance {
-                    None => kl.clone(),
+                let (kl, kl_train) = match kl_balance {
+                    None => {
+                        let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
+                        (kl.clone(), kl)
+                    }
                     Some(a) => balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, a)?,
                 };
                 let zr = zs.contiguous()?.index_select(win, 0)?;
@@ -522,18 +524,19 @@ fn gaussian_kl(mu_q: &Tensor, lv_q: &Tensor, mu_p: &Tensor, lv_p: &Tensor) -> Re
     Ok(per.sum(1)?.mean_all()?)
 }
 
-/// KL(q ‖ p) whose gradient moves p with weight `a` and q with `1 - a` (KL balancing); its
-/// value is KL(q ‖ p).
+/// KL(q ‖ p) for reporting (no gradient) and the same value whose gradient moves p with
+/// weight `a` and q with `1 - a` (KL balancing), from two KL evaluations.
 fn balanced_kl(
     mu_q: &Tensor,
     lv_q: &Tensor,
     mu_p: &Tensor,
     lv_p: &Tensor,
     a: f64,
-) -> Result<Tensor> {
+) -> Result<(Tensor, Tensor)> {
     let to_p = gaussian_kl(&mu_q.detach(), &lv_q.detach(), mu_p, lv_p)?;
     let to_q = gaussian_kl(mu_q, lv_q, &mu_p.detach(), &lv_p.detach())?;
-    Ok((to_p.affine(a, 0.0)? + to_q.affine(1.0 - a, 0.0)?)?)
+    let train = (to_p.affine(a, 0.0)? + to_q.affine(1.0 - a, 0.0)?)?;
+    Ok((to_p.detach(), train))
 }
 
 fn softplus(x: &Tensor) -> Result<Tensor> {
@@ -639,12 +642,14 @@ mod tests {
             })
         };
         let plain = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p).unwrap();
-        let bal = balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, 0.8).unwrap();
-        let (pv, bv) = (
+        let (value, bal) = balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, 0.8).unwrap();
+        let (pv, bv, vv) = (
             plain.to_scalar::<f32>().unwrap(),
             bal.to_scalar::<f32>().unwrap(),
+            value.to_scalar::<f32>().unwrap(),
         );
         assert!(pv > 0.1 && (pv - bv).abs() < 1e-6, "{pv} vs {bv}");
+        assert!((pv - vv).abs() < 1e-6, "reported {vv} vs {pv}");
         let (gp, gb) = (grads(&plain), grads(&bal));
         for (k, w) in [(0, 0.2f32), (1, 0.2), (2, 0.8), (3, 0.8)] {
             assert!(
