@@ -12,19 +12,22 @@
 #   BELT's 2,500 goal samples drawn from D_pi                  -> models/goals.json
 # Each training run resumes when the script is rerun after an interruption; a finished run is
 # left as it is, and a finished data folder is not recorded again. MINUTES=... changes the
-# amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size.
+# amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size,
+# PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.05 --pause-probability 0.03").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MINUTES=${MINUTES:-900}
 ROUNDS=${ROUNDS:-3}
 CORRECTIONS=${CORRECTIONS:-20000}
+PLAY_ARGS=${PLAY_ARGS:-}
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
 if [ -z "${BELT:-}" ]; then
   BELT=./target/release/belt
   cargo build --release -p belt
 fi
 if [ ! -f out/play/play.json ]; then
-  "$BELT" play --minutes "$MINUTES" --seed 0 --out out/play
+  # shellcheck disable=SC2086 # PLAY_ARGS is a list of flags
+  "$BELT" play --minutes "$MINUTES" --seed 0 $PLAY_ARGS --out out/play
 fi
 "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data out/play --out out/train-gcbc-r0 --seed 0
 data=out/play
