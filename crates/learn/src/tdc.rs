@@ -615,7 +615,7 @@ pub fn train_tdc(
     };
 
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (net, norm, mut adam, start_step, prior_wall, resumed_from, mut last_good) =
+    let (net, norm, mut adam, start_step, prior, resumed_from, mut last_good) =
         if let Some((step, dir)) = existing.last() {
             let old = read_tdc_config(dir)?;
             check_resume(dir, &old, &base)?;
@@ -634,15 +634,24 @@ pub fn train_tdc(
             let mut adam = Adam::new(&net.params.vars, cfg.lr)?;
             adam.load(&net.params.vars, &opt_map, *step, &opt_path)?;
             tracing::info!(step, dir = %dir.display(), "resuming TDC from checkpoint");
-            let wall = old.metrics.wall_s;
-            (net, norm, adam, *step, wall, Some(*step), Some(dir.clone()))
+            let prior = (old.metrics.clone(), old.val_accuracy);
+            (
+                net,
+                norm,
+                adam,
+                *step,
+                prior,
+                Some(*step),
+                Some(dir.clone()),
+            )
         } else {
             let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
             let net = TdcNet::new(&dims, Source::Init(&mut init_rng), &device)?;
             let norm = fit_normalizer(&data, &train_eps);
             let adam = Adam::new(&net.params.vars, cfg.lr)?;
-            (net, norm, adam, 0, 0.0, None, None)
+            (net, norm, adam, 0, Default::default(), None, None)
         };
+    let prior_wall = prior.0.wall_s;
 
     let val_batches: Vec<PairBatch> = match &val_sampler {
         Some(vs) => {
@@ -663,7 +672,9 @@ pub fn train_tdc(
     )?;
 
     let mut acc = (0f64, 0f64, 0usize);
-    let (mut last_train, mut last_val, mut last_val_acc) = (None, None, None);
+    // A resumed run reports its checkpoint's metrics until it evaluates again.
+    let (mut last_train, mut last_val, mut last_val_acc) =
+        (prior.0.train_loss, prior.0.val_loss, prior.1);
     let mut interrupted = false;
     let mut step = start_step;
     let mut last_saved = start_step;

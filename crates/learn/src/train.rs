@@ -847,7 +847,7 @@ pub fn train_on_data(
 
     // Resume or start fresh.
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (model, norm, mut adam, start_step, prior_wall, resumed_from, mut last_good) =
+    let (model, norm, mut adam, start_step, prior, resumed_from, mut last_good) =
         if let Some((step, dir)) = existing.last() {
             let old = checkpoint::read_config(dir)?;
             check_resume(dir, &old, &base_cfg)?;
@@ -876,7 +876,7 @@ pub fn train_on_data(
                 norm,
                 adam,
                 *step,
-                old.metrics.wall_s,
+                old.metrics.clone(),
                 Some(*step),
                 Some(dir.clone()),
             )
@@ -888,8 +888,17 @@ pub fn train_on_data(
                 norm = norm.with_deltas(data, &train_eps);
             }
             let adam = Adam::new(&model.params.vars, cfg.lr)?;
-            (model, norm, adam, 0, 0.0, None, None)
+            (
+                model,
+                norm,
+                adam,
+                0,
+                CheckpointMetrics::default(),
+                None,
+                None,
+            )
         };
+    let prior_wall = prior.wall_s;
 
     let batcher = Batcher {
         data,
@@ -924,8 +933,10 @@ pub fn train_on_data(
 
     let samples_per_step = cfg.batch * cfg.steps_per_window;
     let mut acc = (0f64, 0f64, 0f64, 0usize); // loss, nll, kl, count
-    let mut last_train: Option<f32> = None;
-    let mut last_val: Option<f32> = None;
+    // A resumed run reports its checkpoint's losses until it evaluates again (a finished run
+    // that is rerun reports its final ones).
+    let mut last_train = prior.train_loss;
+    let mut last_val = prior.val_loss;
     let mut interrupted = false;
     let mut step = start_step;
     let mut last_saved = start_step;

@@ -105,6 +105,16 @@ fn resumed_run_equals_uninterrupted_run() {
             .collect::<Vec<_>>()
     };
     assert_eq!(strip(&a), strip(&b));
+    // Rerunning the finished run trains nothing and reports its final metrics.
+    let again = train_tdc(&c, &[d.as_path()], &tmp.path().join("b"), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    assert_eq!((again.resumed_from, again.steps), (Some(6), 6));
+    assert!(rest.final_val_accuracy.is_some());
+    assert_eq!(again.final_val_accuracy, rest.final_val_accuracy);
+    assert_eq!(again.final_val_loss, rest.final_val_loss);
+    assert_eq!(weights(&again.tdc_dir), weights(&rest.tdc_dir));
 
     // Another configuration in the same folder is refused, naming the field.
     let other = TdcConfig { lr: 1e-4, ..c };

@@ -294,6 +294,17 @@ fn same_seed_same_bytes_and_resume_matches_uninterrupted() {
         .collect();
     assert_eq!(steps, ["20", "40", "60"]);
 
+    // Rerunning the finished run trains nothing and keeps its final losses, in the report and
+    // in the policy it writes again.
+    let third = train_on_data(&cfg, &data, &c_dir, go()).unwrap();
+    assert_eq!((third.resumed_from, third.steps), (Some(60), 60));
+    assert!(second.final_val_loss.is_some());
+    assert_eq!(third.final_val_loss, second.final_val_loss);
+    assert_eq!(third.final_train_loss, second.final_train_loss);
+    let written = belt_learn::checkpoint::read_config(&third.policy_dir).unwrap();
+    assert_eq!(written.metrics.val_loss, second.final_val_loss);
+    assert!(wa == std::fs::read(third.policy_dir.join(WEIGHTS_FILE)).unwrap());
+
     // A different configuration in the same folder is refused.
     let other = TrainConfig {
         hidden: 48,
