@@ -36,6 +36,11 @@ pub struct PlayArgs {
     /// before binary gripper commands became the default).
     #[arg(long)]
     continuous_gripper: bool,
+    /// Action noise as a fraction of the largest step's translation, in [0, 1] (default: the
+    /// play generator's): the bound of each skill run's noise, and the jitter of reaches and
+    /// pauses.
+    #[arg(long)]
+    action_noise: Option<f64>,
     /// Print a summary as one JSON object on the last line.
     #[arg(long)]
     json: bool,
@@ -56,6 +61,7 @@ pub fn play(args: &PlayArgs) -> Result<()> {
         reach_probability: args.reach_probability.unwrap_or(defaults.reach_probability),
         pause_probability: args.pause_probability.unwrap_or(defaults.pause_probability),
         binary_gripper: !args.continuous_gripper,
+        action_noise: args.action_noise.unwrap_or(defaults.action_noise),
         ..defaults
     };
     for (name, p) in [
@@ -65,6 +71,12 @@ pub fn play(args: &PlayArgs) -> Result<()> {
         if !(0.0..=1.0).contains(&p) {
             bail!("{name} {p} is not a probability; give a number in [0, 1]");
         }
+    }
+    if !(0.0..=1.0).contains(&config.action_noise) {
+        bail!(
+            "--action-noise {} is outside [0, 1]; it is a fraction of the largest step's translation",
+            config.action_noise
+        );
     }
     if config.reach_probability + config.pause_probability > 1.0 {
         bail!(

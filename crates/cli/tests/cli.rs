@@ -92,3 +92,27 @@ fn a_missing_data_folder_is_a_clear_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/nonexistent/play"), "{err}");
 }
+
+#[test]
+fn bad_play_settings_name_the_flag_and_record_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("play");
+    let o = out_dir.to_str().unwrap();
+    for (flags, named) in [
+        (&["--reach-probability", "1.5"][..], "--reach-probability"),
+        (&["--pause-probability=-0.1"][..], "--pause-probability"),
+        (
+            &["--reach-probability", "0.6", "--pause-probability", "0.6"][..],
+            "exceeds 1",
+        ),
+        (&["--action-noise", "2"][..], "--action-noise"),
+    ] {
+        let mut args = vec!["play", "--minutes", "0.1", "--out", o];
+        args.extend_from_slice(flags);
+        let out = belt(&args);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(named), "{flags:?}: {err}");
+        assert!(!out_dir.exists(), "{flags:?} wrote {o}");
+    }
+}
