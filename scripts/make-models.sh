@@ -6,18 +6,19 @@
 #   play + every round's corrections (DAgger-style aggregation, docs/policy.md)
 #                                                              -> models/policy-gcbc
 #   Play-LMP on the same pooled data                           -> models/policy
-#   D_pi: 20,000 rollouts of the GCBC policy (the policy BELT plans with) -> out/rollouts
+#   D_pi: 20,000 rollouts of the Play-LMP (the policy BELT plans with)    -> out/rollouts
 #   temporal distance classifier (play + D_pi)                 -> models/tdc
 #   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
 #   BELT's 2,500 goal samples drawn from D_pi                  -> models/goals.json
 # Each training run resumes when the script is rerun after an interruption; a finished run is
 # left as it is, and a finished data folder is not recorded again. MINUTES=... changes the
 # amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size,
-# PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.05 --pause-probability 0.03").
+# PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.2 --pause-probability 0.1",
+# the mix of the models before 2026-12-15).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MINUTES=${MINUTES:-900}
-ROUNDS=${ROUNDS:-3}
+ROUNDS=${ROUNDS:-2}
 CORRECTIONS=${CORRECTIONS:-20000}
 PLAY_ARGS=${PLAY_ARGS:-}
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
@@ -42,9 +43,9 @@ for r in $(seq 1 "$ROUNDS"); do
   "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data "$data" --out "$gcbc" --seed 0
 done
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
-# D_pi from the policy BELT plans with (GCBC: it reaches goals more often, docs/policy.md).
+# D_pi from the policy BELT plans with, the Play-LMP (goals and latents are its tasks).
 if [ ! -f out/rollouts/rollouts.json ]; then
-  "$BELT" rollouts --policy "$gcbc/policy" --play out/play --count 20000 --seed 0 --out out/rollouts
+  "$BELT" rollouts --policy out/train-lmp/policy --play out/play --count 20000 --seed 0 --out out/rollouts
 fi
 "$BELT" train tdc --data out/play,out/rollouts --out out/train-tdc --seed 0
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0

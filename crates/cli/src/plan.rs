@@ -19,9 +19,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// Where the learned pieces are (defaults: the committed models).
 #[derive(Debug, Args, Clone)]
 pub struct ModelArgs {
-    /// Policy folder (default: the GCBC policy, which reaches goals more often than the
-    /// default Play-LMP on the goal-reaching benchmark; see docs/policy.md).
-    #[arg(long, default_value = "models/policy-gcbc")]
+    /// Policy folder (default: the Play-LMP; its latent plans are part of each planned task,
+    /// as in the paper).
+    #[arg(long, default_value = "models/policy")]
     policy: PathBuf,
     /// Temporal distance classifier folder (TDC-cutoff selector).
     #[arg(long, default_value = "models/tdc")]
@@ -249,9 +249,9 @@ pub struct ExecuteArgs {
     /// Seed of the executions.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Policy folder (default: the GCBC policy, which reaches goals more often than the
-    /// default Play-LMP on the goal-reaching benchmark; see docs/policy.md).
-    #[arg(long, default_value = "models/policy-gcbc")]
+    /// Policy folder (default: the Play-LMP; its latent plans are part of each planned task,
+    /// as in the paper).
+    #[arg(long, default_value = "models/policy")]
     policy: PathBuf,
     /// Draw the first execution into this folder: every `--every` steps and each edge's end
     /// (exec_STEP.png).

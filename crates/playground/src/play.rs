@@ -38,9 +38,12 @@ pub struct PlayConfig {
     pub seed: u64,
     /// Length of one episode (minutes of simulated time at 30 Hz) before the next reset.
     pub episode_minutes: f64,
-    /// Probability that the next activity is free reaching.
+    /// Probability that the next activity is free reaching. Free reaches (at 0.3-1.0 of full
+    /// speed, each with a fresh gripper command) teach a policy to wander and to shut its
+    /// gripper in mid-air: 0.05 gives a better policy than 0.2 (docs/policy.md).
     pub reach_probability: f64,
-    /// Probability that the next activity is a pause.
+    /// Probability that the next activity is a pause (0.03 by default; 0.1 before, with 0.2
+    /// reaches).
     pub pause_probability: f64,
     /// Action noise, as a fraction of [`MAX_STEP_TRANSLATION`]: the per-run noise bound of
     /// skills is drawn below it, and reaching and pauses jitter by up to it per step.
@@ -61,8 +64,8 @@ impl Default for PlayConfig {
         Self {
             seed: 0,
             episode_minutes: 1.0,
-            reach_probability: 0.2,
-            pause_probability: 0.1,
+            reach_probability: 0.05,
+            pause_probability: 0.03,
             action_noise: 0.15,
             max_skill_steps: DEFAULT_MAX_STEPS,
             binary_gripper: true,
