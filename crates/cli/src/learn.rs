@@ -2,13 +2,14 @@
 
 use anyhow::{Context, Result, bail};
 use belt_eval::corrective::{CorrectionConfig, record_corrections};
-use belt_eval::goal_reaching::{ActionMode, GoalReachingConfig, policy_check};
-use belt_eval::layout::layout_info;
+use belt_eval::goal_reaching::{ActionMode, GoalReachingConfig, policy_check, policy_trace};
+use belt_eval::layout::{ACTION_NAMES, layout_info};
 use belt_eval::play::record_play;
 use belt_eval::rollouts::collect_rollouts;
 use belt_learn::tdc::{TdcConfig, tdc_check, train_tdc};
 use belt_learn::{Arch, PlayData, Policy, TrainConfig, progress_bar, train_on_data};
 use belt_playground::play::PlayConfig;
+use belt_playground::task::Task;
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -310,68 +311,169 @@ pub struct PolicyArgs {
 enum PolicyWhat {
     /// The 18-task goal-reaching benchmark (goals from scripted executions; success by detector).
     Check {
-        /// Policy folder (policy.json + weights).
-        #[arg(long)]
-        model: PathBuf,
-        /// Trials per task.
-        #[arg(long, default_value_t = 20)]
-        trials: usize,
-        /// Seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Take the most probable mixture component's mean instead of sampling actions.
-        #[arg(long)]
-        greedy: bool,
-        /// Shortest rollout (control steps); a task whose scripted execution took longer gets
-        /// that long. The benchmark's default is 96.
-        #[arg(long, default_value_t = 96)]
-        min_steps: usize,
-        /// Redraw a Play-LMP's latent plan from the plan proposal every this many steps (0:
-        /// once per trial). GCBC has no latent and ignores it.
-        #[arg(long, default_value_t = 32)]
-        replan_every: usize,
+        #[command(flatten)]
+        bench: BenchArgs,
         /// Print `{"arch":..,"tasks":{..},"mean":M}` as the last line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The benchmark's trials recorded step by step (trial k is trial k of `check` with the
+    /// same flags): start, goal, every state and action, into one JSON file; prints per task
+    /// the success and the mean closest approaches of the gripper to its goal position and to
+    /// the block, and of the block to its goal position.
+    Trace {
+        #[command(flatten)]
+        bench: BenchArgs,
+        /// Tasks to trace, comma-separated (default: all 18).
+        #[arg(long)]
+        tasks: Option<String>,
+        /// Output file (JSON: settings, state and action names, one entry per trial).
+        #[arg(long)]
+        out: PathBuf,
+        /// Print the per-task summary as one JSON object on the last line.
         #[arg(long)]
         json: bool,
     },
 }
 
+/// The benchmark's settings, shared by `belt policy check` and `belt policy trace`.
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Policy folder (policy.json + weights).
+    #[arg(long)]
+    model: PathBuf,
+    /// Trials per task.
+    #[arg(long, default_value_t = 20)]
+    trials: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Take the most probable mixture component's mean instead of sampling actions.
+    #[arg(long)]
+    greedy: bool,
+    /// Shortest rollout (control steps); a task whose scripted execution took longer gets
+    /// that long. The benchmark's default is 96.
+    #[arg(long, default_value_t = 96)]
+    min_steps: usize,
+    /// Redraw a Play-LMP's latent plan from the plan proposal every this many steps (0:
+    /// once per trial). GCBC has no latent and ignores it.
+    #[arg(long, default_value_t = 32)]
+    replan_every: usize,
+}
+
+impl BenchArgs {
+    fn load(&self) -> Result<(Policy, GoalReachingConfig)> {
+        if self.min_steps == 0 {
+            bail!("--min-steps 0 gives the policy no time; give at least 1");
+        }
+        let policy = Policy::load_for_layout(&self.model, &layout_info())
+            .with_context(|| format!("loading the policy in {}", self.model.display()))?;
+        let cfg = GoalReachingConfig {
+            trials: self.trials,
+            seed: self.seed,
+            action: if self.greedy {
+                ActionMode::Greedy
+            } else {
+                ActionMode::Sample
+            },
+            min_steps: self.min_steps,
+            replan_every: self.replan_every,
+            ..GoalReachingConfig::default()
+        };
+        Ok((policy, cfg))
+    }
+}
+
 /// Run `belt policy`.
 pub fn policy(args: &PolicyArgs) -> Result<()> {
-    let PolicyWhat::Check {
-        model,
-        trials,
-        seed,
-        greedy,
-        min_steps,
-        replan_every,
-        json,
-    } = &args.what;
-    if *min_steps == 0 {
-        bail!("--min-steps 0 gives the policy no time; give at least 1");
-    }
-    let policy = Policy::load_for_layout(model, &layout_info())
-        .with_context(|| format!("loading the policy in {}", model.display()))?;
-    let cfg = GoalReachingConfig {
-        trials: *trials,
-        seed: *seed,
-        action: if *greedy {
-            ActionMode::Greedy
-        } else {
-            ActionMode::Sample
-        },
-        min_steps: *min_steps,
-        replan_every: *replan_every,
-        ..GoalReachingConfig::default()
-    };
-    let report = policy_check(&policy, &cfg)?;
-    if *json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
-        for (task, r) in &report.tasks {
-            println!("{task:<18} {:>5.2} ({} trials)", r.success, r.trials);
+    match &args.what {
+        PolicyWhat::Check { bench, json } => {
+            let (policy, cfg) = bench.load()?;
+            let report = policy_check(&policy, &cfg)?;
+            if *json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                for (task, r) in &report.tasks {
+                    println!("{task:<18} {:>5.2} ({} trials)", r.success, r.trials);
+                }
+                println!("{} mean success {:.3}", report.arch, report.mean);
+            }
+            Ok(())
         }
-        println!("{} mean success {:.3}", report.arch, report.mean);
+        PolicyWhat::Trace {
+            bench,
+            tasks,
+            out,
+            json,
+        } => trace(bench, tasks.as_deref(), out, *json),
+    }
+}
+
+/// `belt policy trace`.
+fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bool) -> Result<()> {
+    let (policy, cfg) = bench.load()?;
+    let tasks = match tasks {
+        Some(spec) => crate::skills::parse_chain(spec).context("--tasks")?,
+        None => Task::ALL.to_vec(),
+    };
+    let traces = policy_trace(&policy, &cfg, &tasks)?;
+    let names = layout_info().names;
+    let index = |prefix: &str| -> Option<Vec<usize>> {
+        ["x", "y", "z"]
+            .iter()
+            .map(|c| names.iter().position(|n| *n == format!("{prefix}.{c}")))
+            .collect()
+    };
+    let (ee, block) = (index("ee_pos"), index("block_pos"));
+    let file = serde_json::json!({
+        "model": bench.model, "arch": format!("{:?}", policy.config().train.arch).to_lowercase(),
+        "config": cfg, "state_names": names, "action_names": ACTION_NAMES, "trials": traces,
+    });
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let tmp = out.with_extension("json.partial");
+    let w = std::io::BufWriter::new(
+        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?,
+    );
+    serde_json::to_writer(w, &file).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, out).with_context(|| format!("writing {}", out.display()))?;
+
+    let mut summary = std::collections::BTreeMap::new();
+    for task in &tasks {
+        let mine: Vec<_> = traces.iter().filter(|t| t.task == task.name()).collect();
+        let mean = |f: &dyn Fn(&belt_eval::goal_reaching::TrialTrace) -> f64| {
+            mine.iter().map(|t| f(t)).sum::<f64>() / mine.len().max(1) as f64
+        };
+        let success = mean(&|t| f64::from(u8::from(t.success)));
+        let to_goal =
+            |i: &Option<Vec<usize>>| i.as_ref().map(|i| mean(&|t| t.closest_to_goal(i, i)));
+        let (gripper, block_m) = (to_goal(&ee), to_goal(&block));
+        let reach = ee
+            .as_ref()
+            .zip(block.as_ref())
+            .map(|(e, b)| mean(&|t| t.closest_within(e, b)));
+        if !json {
+            let cm = |v: Option<f64>| v.map_or("--".into(), |m| format!("{:.1} cm", 100.0 * m));
+            println!(
+                "{:<18} {success:>5.2} ({} trials)  gripper-goal {:>8}  gripper-block {:>8}  block-goal {:>8}",
+                task.name(),
+                mine.len(),
+                cm(gripper),
+                cm(reach),
+                cm(block_m)
+            );
+        }
+        summary.insert(
+            task.name(),
+            serde_json::json!({"trials": mine.len(), "success": success,
+                "gripper_to_goal_m": gripper, "gripper_to_block_m": reach, "block_to_goal_m": block_m}),
+        );
+    }
+    if json {
+        println!("{}", serde_json::json!({"out": out, "tasks": summary}));
+    } else {
+        println!("trace of {} trials -> {}", traces.len(), out.display());
     }
     Ok(())
 }

@@ -154,3 +154,48 @@ fn the_policy_check_reports_every_task_and_repeats_itself() {
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("--min-steps"), "{}", stderr(&out));
 }
+
+#[test]
+fn the_policy_trace_writes_every_step_and_names_a_bad_task() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("t/trace.json");
+    let f = file.to_str().unwrap();
+    let base = [
+        "policy",
+        "trace",
+        "--model",
+        "models/policy",
+        "--trials",
+        "2",
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--tasks", "push_blue,close_drawer", "--out", f, "--json"]);
+    let out = belt(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = last_json(&out);
+    let tasks = v["tasks"].as_object().unwrap();
+    assert_eq!(tasks.len(), 2);
+    assert!(tasks.values().all(|t| t["trials"] == 2));
+    let trace: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(trace["state_names"].as_array().unwrap().len(), 23);
+    assert_eq!(trace["action_names"].as_array().unwrap().len(), 5);
+    let trials = trace["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 4);
+    for t in trials {
+        assert_eq!(
+            t["states"].as_array().unwrap().len(),
+            t["actions"].as_array().unwrap().len()
+        );
+    }
+
+    let mut args = base.to_vec();
+    args.extend(["--tasks", "push_purple", "--out", f]);
+    let out = belt(&args);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(
+        err.contains("push_purple") && err.contains("push_red"),
+        "{err}"
+    );
+}

@@ -33,7 +33,7 @@ use belt_playground::{Action, Playground, PlaygroundError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::goal_reaching::roll_towards;
+use crate::goal_reaching::roll;
 use crate::layout::play_meta;
 use crate::{EvalError, Result};
 
@@ -195,7 +195,7 @@ fn try_episode(
     }
     let steps = rng.random_range(0..=cfg.max_policy_steps);
     let obs = to_f32(start.as_slice());
-    let Some(seen) = roll_towards(
+    let seen = roll(
         env,
         policy,
         Actor::new(),
@@ -204,11 +204,11 @@ fn try_episode(
         steps,
         cfg.replan_every,
         rng,
-    )?
-    else {
+    )?;
+    if !seen.stable {
         return Ok(None);
-    };
-    let policy_done = detect(task, start.as_slice(), &seen);
+    }
+    let policy_done = detect(task, start.as_slice(), &seen.states);
     // 3. the teleoperator takes over.
     let from = env.observation();
     let out = match run_skill_noisy(env, task, rng, cfg.max_skill_steps, cfg.action_noise) {

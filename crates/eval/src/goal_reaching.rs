@@ -77,6 +77,65 @@ pub struct GoalReachingReport {
     pub mean: f64,
 }
 
+/// One trial of the benchmark as [`policy_trace`] records it: what the policy was given and
+/// what it did, step by step.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrialTrace {
+    /// Task name.
+    pub task: String,
+    /// Trial index within the task (the same trial as in [`policy_check`] with this seed).
+    pub trial: usize,
+    /// The task's detector accepted the policy's states.
+    pub success: bool,
+    /// The simulation turned unstable and the rollout ended early (counted as a failure).
+    pub unstable: bool,
+    /// Steps the policy was given: max(`min_steps`, `scripted_steps`).
+    pub horizon: usize,
+    /// Length of the scripted execution that provided the goal.
+    pub scripted_steps: usize,
+    /// Start observation.
+    pub start: Vec<f32>,
+    /// Goal observation (from the scripted execution; [`goal_index`]).
+    pub goal: Vec<f32>,
+    /// Observation after each step.
+    pub states: Vec<Vec<f32>>,
+    /// Action of each step, in the environment's units ([`crate::layout::ACTION_NAMES`]).
+    pub actions: Vec<Vec<f32>>,
+}
+
+impl TrialTrace {
+    /// Closest Euclidean distance, over the start and every state, between the entries `a` of
+    /// the state and the entries `b` of the goal (e.g. the gripper's position and the goal's).
+    pub fn closest_to_goal(&self, a: &[usize], b: &[usize]) -> f64 {
+        self.closest(a, b, |_| &self.goal)
+    }
+
+    /// Closest Euclidean distance, over the start and every state, between the entries `a`
+    /// and `b` of the same state (e.g. the gripper's position and the block's).
+    pub fn closest_within(&self, a: &[usize], b: &[usize]) -> f64 {
+        self.closest(a, b, |x| x)
+    }
+
+    fn closest<'a>(
+        &'a self,
+        a: &[usize],
+        b: &[usize],
+        other: impl Fn(&'a [f32]) -> &'a [f32],
+    ) -> f64 {
+        std::iter::once(&self.start)
+            .chain(&self.states)
+            .map(|x| {
+                let y = other(x);
+                a.iter()
+                    .zip(b)
+                    .map(|(&i, &j)| f64::from(x[i] - y[j]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
 fn to_f32(o: &[f64]) -> Vec<f32> {
     o.iter().map(|&v| v as f32).collect()
 }
@@ -89,7 +148,7 @@ fn trial(
     starts: &[SymState],
     cfg: &GoalReachingConfig,
     rng: &mut ChaCha8Rng,
-) -> Result<bool> {
+) -> Result<TrialTrace> {
     for _ in 0..cfg.goal_tries {
         let s = starts[rng.random_range(0..starts.len())];
         let start = env.reset_to_pose(&start_pose_for(&s, rng))?;
@@ -109,7 +168,7 @@ fn trial(
             ActionMode::Greedy => Actor::greedy(),
         };
         let obs = to_f32(start.as_slice());
-        let Some(states) = roll_towards(
+        let rolled = roll(
             env,
             policy,
             actor,
@@ -118,12 +177,21 @@ fn trial(
             horizon,
             cfg.replan_every,
             rng,
-        )?
-        else {
-            // An unstable simulation is the policy's failure, not the benchmark's.
-            return Ok(false);
-        };
-        return Ok(detect(task, start.as_slice(), &states));
+        )?;
+        // An unstable simulation is the policy's failure, not the benchmark's.
+        let success = rolled.stable && detect(task, start.as_slice(), &rolled.states);
+        return Ok(TrialTrace {
+            task: task.name().to_string(),
+            trial: 0,
+            success,
+            unstable: !rolled.stable,
+            horizon,
+            scripted_steps: scripted.steps,
+            start: obs,
+            goal,
+            states: rolled.states.iter().map(|o| to_f32(o.as_slice())).collect(),
+            actions: rolled.actions,
+        });
     }
     Err(EvalError::NoGoal {
         task: task.name().to_string(),
@@ -131,12 +199,19 @@ fn trial(
     })
 }
 
+/// A policy rollout: the observation and the action of every step until the horizon or the
+/// step that made the simulation unstable (`stable` false; that step is not included).
+pub(crate) struct Rolled {
+    pub(crate) states: Vec<belt_playground::Observation>,
+    pub(crate) actions: Vec<Vec<f32>>,
+    pub(crate) stable: bool,
+}
+
 /// The policy towards `goal` for `steps` steps from `start` (the environment's current
 /// state), the latent drawn from the plan proposal at the start and redrawn every
-/// `replan_every` steps (0: never), the actor reset with it. The observations after each
-/// step, or `None` when the simulation turned unstable.
+/// `replan_every` steps (0: never), the actor reset with it.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn roll_towards(
+pub(crate) fn roll(
     env: &mut Playground,
     policy: &Policy,
     actor: Actor,
@@ -145,27 +220,67 @@ pub(crate) fn roll_towards(
     steps: usize,
     replan_every: usize,
     rng: &mut ChaCha8Rng,
-) -> Result<Option<Vec<belt_playground::Observation>>> {
+) -> Result<Rolled> {
     let mut obs = start.to_vec();
     let mut z = policy.sample_z(&obs, goal, rng)?;
     let mut stepper = PolicyStepper::new(policy, actor);
     let mut states = Vec::with_capacity(steps);
+    let mut actions = Vec::with_capacity(steps);
     for t in 0..steps {
         if t > 0 && replan_every > 0 && t.is_multiple_of(replan_every) {
             z = policy.sample_z(&obs, goal, rng)?;
             stepper.reset();
         }
         let Some(next) = stepper.step(env, policy, &obs, goal, &z, rng)? else {
-            return Ok(None);
+            return Ok(Rolled {
+                states,
+                actions,
+                stable: false,
+            });
         };
         obs = to_f32(next.as_slice());
         states.push(next);
+        actions.push(stepper.action.clone());
     }
-    Ok(Some(states))
+    Ok(Rolled {
+        states,
+        actions,
+        stable: true,
+    })
 }
 
-/// Run the benchmark for every task (in parallel over tasks; deterministic per seed).
-pub fn policy_check(policy: &Policy, cfg: &GoalReachingConfig) -> Result<GoalReachingReport> {
+/// The trials of one task, on the task's own random stream: `keep` decides whether each
+/// trial's trace is returned (the count of successes always is).
+fn run_task(
+    policy: &Policy,
+    task: Task,
+    cfg: &GoalReachingConfig,
+    keep: bool,
+) -> Result<(usize, Vec<TrialTrace>)> {
+    let starts: Vec<SymState> = symbolic::reset_states()
+        .into_iter()
+        .filter(|s| s.admits(task))
+        .collect();
+    if starts.is_empty() {
+        return Err(EvalError::NoStart(task.name().to_string()));
+    }
+    let mut env = Playground::new()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    rng.set_stream(task.index() as u64 + 1);
+    let mut ok = 0;
+    let mut kept = Vec::new();
+    for k in 0..cfg.trials {
+        let mut t = trial(&mut env, policy, task, &starts, cfg, &mut rng)?;
+        ok += usize::from(t.success);
+        if keep {
+            t.trial = k;
+            kept.push(t);
+        }
+    }
+    Ok((ok, kept))
+}
+
+fn check_trials(cfg: &GoalReachingConfig) -> Result<()> {
     if cfg.trials == 0 {
         return Err(EvalError::Parameter {
             name: "trials",
@@ -173,25 +288,31 @@ pub fn policy_check(policy: &Policy, cfg: &GoalReachingConfig) -> Result<GoalRea
             accepted: "at least 1",
         });
     }
+    Ok(())
+}
+
+/// The benchmark's trials of `tasks`, recorded step by step: trial `k` of a task is trial `k`
+/// of [`policy_check`] with the same settings (the same start, goal and random draws), so a
+/// failure seen in the check can be looked at here. In parallel over tasks, in `tasks` order.
+pub fn policy_trace(
+    policy: &Policy,
+    cfg: &GoalReachingConfig,
+    tasks: &[Task],
+) -> Result<Vec<TrialTrace>> {
+    check_trials(cfg)?;
+    let per_task: Vec<Vec<TrialTrace>> = tasks
+        .par_iter()
+        .map(|&task| run_task(policy, task, cfg, true).map(|r| r.1))
+        .collect::<Result<_>>()?;
+    Ok(per_task.into_iter().flatten().collect())
+}
+
+/// Run the benchmark for every task (in parallel over tasks; deterministic per seed).
+pub fn policy_check(policy: &Policy, cfg: &GoalReachingConfig) -> Result<GoalReachingReport> {
+    check_trials(cfg)?;
     let results: Vec<(Task, usize)> = Task::ALL
         .par_iter()
-        .map(|&task| -> Result<(Task, usize)> {
-            let starts: Vec<SymState> = symbolic::reset_states()
-                .into_iter()
-                .filter(|s| s.admits(task))
-                .collect();
-            if starts.is_empty() {
-                return Err(EvalError::NoStart(task.name().to_string()));
-            }
-            let mut env = Playground::new()?;
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-            rng.set_stream(task.index() as u64 + 1);
-            let mut ok = 0;
-            for _ in 0..cfg.trials {
-                ok += usize::from(trial(&mut env, policy, task, &starts, cfg, &mut rng)?);
-            }
-            Ok((task, ok))
-        })
+        .map(|&task| run_task(policy, task, cfg, false).map(|r| (task, r.0)))
         .collect::<Result<_>>()?;
     let tasks: BTreeMap<String, TaskResult> = results
         .iter()

@@ -15,6 +15,9 @@ pub fn layout_info() -> LayoutInfo {
     }
 }
 
+/// Names of the action entries, in order (the bounds of [`action_bounds`]).
+pub const ACTION_NAMES: [&str; 5] = ["dx", "dy", "dz", "dyaw", "gripper"];
+
 /// Action bounds: relative end-effector motion (m), relative yaw (rad), gripper command.
 pub fn action_bounds() -> (Vec<f32>, Vec<f32>) {
     let (t, y) = (MAX_STEP_TRANSLATION as f32, MAX_STEP_YAW as f32);
