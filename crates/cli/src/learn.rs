@@ -412,10 +412,13 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
 /// `belt policy trace`.
 fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bool) -> Result<()> {
     let (policy, cfg) = bench.load()?;
-    let tasks = match tasks {
+    let mut tasks = match tasks {
         Some(spec) => crate::skills::parse_chain(spec).context("--tasks")?,
         None => Task::ALL.to_vec(),
     };
+    // A task named twice is traced once.
+    let mut seen = std::collections::BTreeSet::new();
+    tasks.retain(|t| seen.insert(*t));
     let traces = policy_trace(&policy, &cfg, &tasks)?;
     let names = layout_info().names;
     let index = |prefix: &str| -> Option<Vec<usize>> {
