@@ -82,6 +82,11 @@ pub struct TrainConfig {
     /// Cosine decay of the learning rate from `lr` at step 0 to this at the last step
     /// (`steps`); `None` keeps `lr` throughout.
     pub lr_final: Option<f64>,
+    /// Polyak averaging: the policy written at the end holds an exponential moving average of
+    /// the weights with this decay per step (warmed up as `min(decay, (1 + t) / (10 + t))`),
+    /// instead of the last step's weights. Checkpoints keep the raw weights for resuming and
+    /// the average beside the optimiser state. `None`: the last step's weights.
+    pub ema: Option<f64>,
     /// Clip the global gradient norm to this (0 = off).
     pub grad_clip: f64,
     /// Fraction of episodes held out for validation.
@@ -132,6 +137,7 @@ impl Default for TrainConfig {
             steps: 20_000,
             lr: 1e-3,
             lr_final: None,
+            ema: None,
             grad_clip: 1.0,
             val_fraction: 0.1,
             val_batches: 8,
@@ -221,6 +227,13 @@ impl TrainConfig {
             return bad(format!(
                 "lr_final must be in [0, lr = {}], got {f}",
                 self.lr
+            ));
+        }
+        if let Some(d) = self.ema
+            && !(d > 0.0 && d < 1.0)
+        {
+            return bad(format!(
+                "ema must be a decay in (0, 1), e.g. 0.999, got {d}"
             ));
         }
         if !(self.beta >= 0.0 && self.beta.is_finite()) {
@@ -550,25 +563,100 @@ impl Adam {
     ) -> Result<()> {
         for (i, (name, var)) in vars.iter().enumerate() {
             for (prefix, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
-                let key = format!("{prefix}.{name}");
-                let ten = map.get(&key).ok_or_else(|| LearnError::CorruptCheckpoint {
-                    path: path.to_path_buf(),
-                    reason: format!("optimiser tensor `{key}` is missing"),
-                })?;
-                if ten.dims() != var.dims() {
-                    return Err(LearnError::CorruptCheckpoint {
-                        path: path.to_path_buf(),
-                        reason: format!(
-                            "optimiser tensor `{key}` has shape {:?}, expected {:?}",
-                            ten.dims(),
-                            var.dims()
-                        ),
-                    });
-                }
-                *slot = ten.to_device(var.device())?;
+                *slot = tensor_like(
+                    map,
+                    &format!("{prefix}.{name}"),
+                    var,
+                    path,
+                    "optimiser tensor",
+                )?;
             }
         }
         self.t = t;
+        Ok(())
+    }
+}
+
+/// Tensor `key` of an optimiser file, checked against the shape of `var` and put on its
+/// device; `what` names it in the error.
+fn tensor_like(
+    map: &HashMap<String, Tensor>,
+    key: &str,
+    var: &Var,
+    path: &Path,
+    what: &str,
+) -> Result<Tensor> {
+    let corrupt = |reason: String| LearnError::CorruptCheckpoint {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let t = map
+        .get(key)
+        .ok_or_else(|| corrupt(format!("{what} `{key}` is missing")))?;
+    if t.dims() != var.dims() {
+        return Err(corrupt(format!(
+            "{what} `{key}` has shape {:?}, expected {:?}",
+            t.dims(),
+            var.dims()
+        )));
+    }
+    Ok(t.to_device(var.device())?)
+}
+
+/// Exponential moving average of the weights ([`TrainConfig::ema`]), aligned with the
+/// model's variables.
+pub(crate) struct Ema {
+    decay: f64,
+    w: Vec<Tensor>,
+}
+
+const EMA_PREFIX: &str = "ema.";
+
+impl Ema {
+    pub(crate) fn new(decay: f64, vars: &[(String, Var)]) -> Result<Self> {
+        let w = vars
+            .iter()
+            .map(|(_, v)| v.as_tensor().detach().copy())
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(Self { decay, w })
+    }
+
+    /// Folds in the weights after optimiser step `step` (1-based).
+    pub(crate) fn update(&mut self, vars: &[(String, Var)], step: usize) -> Result<()> {
+        let d = self.decay.min((1 + step) as f64 / (10 + step) as f64);
+        for (e, (_, v)) in self.w.iter_mut().zip(vars) {
+            *e = ((&*e * d)? + (v.as_tensor().detach() * (1.0 - d))?)?;
+        }
+        Ok(())
+    }
+
+    /// The averaged weights under the variables' names (as [`Model::tensors`]).
+    pub(crate) fn weights(&self, vars: &[(String, Var)]) -> HashMap<String, Tensor> {
+        vars.iter()
+            .zip(&self.w)
+            .map(|((n, _), t)| (n.clone(), t.clone()))
+            .collect()
+    }
+
+    /// The average for the optimiser file (`ema.<name>`).
+    pub(crate) fn tensors(&self, vars: &[(String, Var)]) -> HashMap<String, Tensor> {
+        vars.iter()
+            .zip(&self.w)
+            .map(|((n, _), t)| (format!("{EMA_PREFIX}{n}"), t.clone()))
+            .collect()
+    }
+
+    /// Restores the average from an optimiser file's tensors.
+    pub(crate) fn load(
+        &mut self,
+        vars: &[(String, Var)],
+        map: &HashMap<String, Tensor>,
+        path: &Path,
+    ) -> Result<()> {
+        for (slot, (name, var)) in self.w.iter_mut().zip(vars) {
+            let key = format!("{EMA_PREFIX}{name}");
+            *slot = tensor_like(map, &key, var, path, "weight average")?;
+        }
         Ok(())
     }
 }
@@ -899,6 +987,17 @@ pub fn train_on_data(
             )
         };
     let prior_wall = prior.wall_s;
+    let mut ema = match cfg.ema {
+        Some(d) => {
+            let mut e = Ema::new(d, &model.params.vars)?;
+            if let Some(dir) = &last_good {
+                let path = dir.join(OPTIM_FILE);
+                e.load(&model.params.vars, &checkpoint::load_tensors(&path)?, &path)?;
+            }
+            Some(e)
+        }
+        None => None,
+    };
 
     let batcher = Batcher {
         data,
@@ -942,6 +1041,7 @@ pub fn train_on_data(
     let mut last_saved = start_step;
     let save = |model: &Model,
                 adam: &Adam,
+                ema: Option<&Ema>,
                 step: usize,
                 train_loss: Option<f32>,
                 val_loss: Option<f32>,
@@ -956,7 +1056,10 @@ pub fn train_on_data(
             wall_s: prior_wall + start.elapsed().as_secs_f64(),
         };
         let dir = checkpoint::step_dir(&ck_root, step);
-        let opt = adam.tensors(&model.params.vars);
+        let mut opt = adam.tensors(&model.params.vars);
+        if let Some(e) = ema {
+            opt.extend(e.tensors(&model.params.vars));
+        }
         checkpoint::write_checkpoint(&dir, base, &weights, Some(&opt))?;
         let all = checkpoint::list_checkpoints(&ck_root)?;
         for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
@@ -985,6 +1088,9 @@ pub fn train_on_data(
         adam.lr = lr_at(cfg, step);
         adam.step(&model.params.vars, &grads, cfg.grad_clip)?;
         step += 1;
+        if let Some(e) = &mut ema {
+            e.update(&model.params.vars, step)?;
+        }
         acc.0 += f64::from(value);
         acc.1 += f64::from(loss.nll.to_scalar::<f32>()?);
         if let Some(kl) = &loss.kl {
@@ -1034,6 +1140,7 @@ pub fn train_on_data(
             last_good = Some(save(
                 &model,
                 &adam,
+                ema.as_ref(),
                 step,
                 last_train,
                 last_val,
@@ -1050,6 +1157,7 @@ pub fn train_on_data(
         last_good = Some(save(
             &model,
             &adam,
+            ema.as_ref(),
             step,
             last_train,
             last_val,
@@ -1063,7 +1171,10 @@ pub fn train_on_data(
             .unwrap_or_else(|| out_dir.join(POLICY_DIR))
     } else {
         let dir = out_dir.join(POLICY_DIR);
-        let mut weights = model.tensors();
+        let mut weights = match &ema {
+            Some(e) => e.weights(&model.params.vars),
+            None => model.tensors(),
+        };
         weights.extend(norm.tensors()?);
         base_cfg.step = step;
         base_cfg.metrics = CheckpointMetrics {
@@ -1132,6 +1243,44 @@ pub fn progress_bar(steps: usize) -> impl FnMut(&TrainProgress) -> ControlFlow<(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The average starts at the initial weights, warms up as (1 + t) / (10 + t), then moves
+    /// by (1 - decay) of the gap per step; a decay outside (0, 1) is refused by name.
+    #[test]
+    fn the_weight_average_follows_its_formula() {
+        let var = Var::from_vec(vec![0f32, 2.0], 2, &Device::Cpu).unwrap();
+        let vars = vec![("w".to_string(), var.clone())];
+        let mut ema = Ema::new(0.9, &vars).unwrap();
+        var.set(&Tensor::new(&[1f32, 4.0], &Device::Cpu).unwrap())
+            .unwrap();
+        // Step 1: warm-up decay 2 / 11.
+        ema.update(&vars, 1).unwrap();
+        let d = 2.0 / 11.0;
+        let got = ema.weights(&vars)["w"].to_vec1::<f32>().unwrap();
+        let want = [(1.0 - d) as f32, (2.0 * d + 4.0 * (1.0 - d)) as f32];
+        assert!(
+            got.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6),
+            "{got:?}"
+        );
+        // Step 1000: the decay itself.
+        let before = got;
+        ema.update(&vars, 1000).unwrap();
+        let got = ema.weights(&vars)["w"].to_vec1::<f32>().unwrap();
+        for ((g, b), w) in got.iter().zip(&before).zip([1f32, 4.0]) {
+            assert!((g - (0.9 * b + 0.1 * w)).abs() < 1e-6);
+        }
+        // The raw weights are untouched, the optimiser file names are prefixed.
+        assert_eq!(var.as_tensor().to_vec1::<f32>().unwrap(), [1.0, 4.0]);
+        assert!(ema.tensors(&vars).contains_key("ema.w"));
+        for bad in [0.0, 1.0, 1.5] {
+            let cfg = TrainConfig {
+                ema: Some(bad),
+                ..TrainConfig::default()
+            };
+            let err = cfg.validate().unwrap_err().to_string();
+            assert!(err.contains("ema") && err.contains("(0, 1)"), "{err}");
+        }
+    }
 
     /// The cosine schedule starts at `lr`, is halfway at half the steps, ends at `lr_final`
     /// and never rises; without `lr_final` the rate is constant. A final rate above `lr` is

@@ -378,3 +378,49 @@ fn bad_checkpoints_give_clear_errors() {
     let err = Policy::load(&dir).unwrap_err();
     assert!(matches!(err, LearnError::CorruptCheckpoint { .. }), "{err}");
 }
+
+#[test]
+fn a_weight_average_is_the_written_policy_and_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy_data(&tmp.path().join("data"));
+    let plain = tiny(Arch::Gcbc, 60);
+    let cfg = TrainConfig {
+        ema: Some(0.9),
+        ..plain.clone()
+    };
+    let weights = |d: &Path| std::fs::read(d.join(WEIGHTS_FILE)).unwrap();
+    let raw = train_on_data(&plain, &data, &tmp.path().join("raw"), go()).unwrap();
+    let avg = train_on_data(&cfg, &data, &tmp.path().join("avg"), go()).unwrap();
+    // Averaging does not change training: the same raw weights in the last checkpoint and the
+    // same losses; the policy written at the end is the average, not the last step.
+    let last = |run: &str| {
+        tmp.path()
+            .join(run)
+            .join(CHECKPOINTS_DIR)
+            .join("step-000000060")
+    };
+    assert!(weights(&last("raw")) == weights(&last("avg")));
+    assert_eq!(raw.final_val_loss, avg.final_val_loss);
+    assert!(weights(&raw.policy_dir) == weights(&last("raw")));
+    assert!(weights(&avg.policy_dir) != weights(&last("avg")));
+    assert!(Policy::load_for_layout(&avg.policy_dir, &synthetic::layout()).is_ok());
+
+    // Interrupted at step 20 and resumed, the average is the uninterrupted one.
+    let dir = tmp.path().join("resumed");
+    let first = train_on_data(&cfg, &data, &dir, |p| {
+        if p.step == 20 {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    })
+    .unwrap();
+    assert!(first.interrupted);
+    let second = train_on_data(&cfg, &data, &dir, go()).unwrap();
+    assert_eq!(second.resumed_from, Some(20));
+    assert!(weights(&second.policy_dir) == weights(&avg.policy_dir));
+
+    // A run without the average does not resume as one with it.
+    let err = train_on_data(&plain, &data, &dir, go()).unwrap_err();
+    assert!(matches!(err, LearnError::ResumeMismatch { .. }), "{err}");
+}
