@@ -413,7 +413,7 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
 fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bool) -> Result<()> {
     let (policy, cfg) = bench.load()?;
     let mut tasks = match tasks {
-        Some(spec) => crate::skills::parse_chain(spec).context("--tasks")?,
+        Some(spec) => crate::skills::parse_tasks(spec, "--tasks")?,
         None => Task::ALL.to_vec(),
     };
     // A task named twice is traced once.

@@ -184,7 +184,7 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
 
 /// Run `belt plan`.
 pub fn plan(args: &PlanArgs) -> Result<()> {
-    let tasks = crate::skills::parse_chain(&args.chain)?;
+    let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
     let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff)?;
     let model = ModelKind::parse(&args.model)?;
     let models = args

@@ -80,15 +80,17 @@ struct ChainRun<'a> {
     tasks_done: Vec<&'static str>,
 }
 
-/// Parse "a,b,c" into tasks; an unknown name lists the valid ones.
-pub(crate) fn parse_chain(spec: &str) -> Result<Vec<Task>> {
+/// Parse "a,b,c", the value of the flag `flag`, into tasks; an unknown name lists the valid
+/// ones.
+pub(crate) fn parse_tasks(spec: &str, flag: &str) -> Result<Vec<Task>> {
+    if spec.trim().is_empty() {
+        bail!("{flag} is empty; give task names separated by commas");
+    }
     let tasks = spec
         .split(',')
         .map(|n| n.trim().parse::<Task>())
-        .collect::<std::result::Result<Vec<_>, _>>()?;
-    if tasks.is_empty() {
-        bail!("--chain is empty; give task names separated by commas");
-    }
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .with_context(|| format!("{flag} {spec:?}"))?;
     Ok(tasks)
 }
 
@@ -103,7 +105,7 @@ fn run_chain(
     if every == 0 {
         bail!("--every 0 is not a frame interval; give at least 1");
     }
-    let tasks = parse_chain(spec)?;
+    let tasks = parse_tasks(spec, "--chain")?;
     let starts = symbolic::admitting_starts(&tasks);
     if starts.is_empty() {
         // Say why, from the reset state where the chain gets furthest.

@@ -195,7 +195,14 @@ fn the_policy_trace_writes_every_step_and_names_a_bad_task() {
     assert_eq!(out.status.code(), Some(1));
     let err = stderr(&out);
     assert!(
-        err.contains("push_purple") && err.contains("push_red"),
+        err.contains("push_purple") && err.contains("push_red") && err.contains("--tasks"),
         "{err}"
     );
+
+    let mut args = base.to_vec();
+    args.extend(["--tasks", " ", "--out", f]);
+    let out = belt(&args);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.contains("--tasks is empty"), "{err}");
 }

@@ -140,13 +140,16 @@ fn to_f32(o: &[f64]) -> Vec<f32> {
     o.iter().map(|&v| v as f32).collect()
 }
 
-/// One trial: start admitting `task`, goal from a scripted execution, policy rollout.
+/// One trial: start admitting `task`, goal from a scripted execution, policy rollout. The
+/// per-step `states` and `actions` are recorded only if `record` (a check needs the verdict
+/// alone).
 fn trial(
     env: &mut Playground,
     policy: &Policy,
     task: Task,
     starts: &[SymState],
     cfg: &GoalReachingConfig,
+    record: bool,
     rng: &mut ChaCha8Rng,
 ) -> Result<TrialTrace> {
     for _ in 0..cfg.goal_tries {
@@ -189,8 +192,12 @@ fn trial(
             scripted_steps: scripted.steps,
             start: obs,
             goal,
-            states: rolled.states.iter().map(|o| to_f32(o.as_slice())).collect(),
-            actions: rolled.actions,
+            states: if record {
+                rolled.states.iter().map(|o| to_f32(o.as_slice())).collect()
+            } else {
+                Vec::new()
+            },
+            actions: if record { rolled.actions } else { Vec::new() },
         });
     }
     Err(EvalError::NoGoal {
@@ -270,7 +277,7 @@ fn run_task(
     let mut ok = 0;
     let mut kept = Vec::new();
     for k in 0..cfg.trials {
-        let mut t = trial(&mut env, policy, task, &starts, cfg, &mut rng)?;
+        let mut t = trial(&mut env, policy, task, &starts, cfg, keep, &mut rng)?;
         ok += usize::from(t.success);
         if keep {
             t.trial = k;

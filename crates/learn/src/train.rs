@@ -935,7 +935,7 @@ pub fn train_on_data(
 
     // Resume or start fresh.
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (model, norm, mut adam, start_step, prior, resumed_from, mut last_good) =
+    let (model, norm, mut adam, start_step, prior, resumed_from, mut last_good, resumed_opt) =
         if let Some((step, dir)) = existing.last() {
             let old = checkpoint::read_config(dir)?;
             check_resume(dir, &old, &base_cfg)?;
@@ -967,6 +967,7 @@ pub fn train_on_data(
                 old.metrics.clone(),
                 Some(*step),
                 Some(dir.clone()),
+                Some((opt_map, opt_path)),
             )
         } else {
             let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -984,20 +985,21 @@ pub fn train_on_data(
                 CheckpointMetrics::default(),
                 None,
                 None,
+                None,
             )
         };
     let prior_wall = prior.wall_s;
     let mut ema = match cfg.ema {
         Some(d) => {
             let mut e = Ema::new(d, &model.params.vars)?;
-            if let Some(dir) = &last_good {
-                let path = dir.join(OPTIM_FILE);
-                e.load(&model.params.vars, &checkpoint::load_tensors(&path)?, &path)?;
+            if let Some((map, path)) = &resumed_opt {
+                e.load(&model.params.vars, map, path)?;
             }
             Some(e)
         }
         None => None,
     };
+    drop(resumed_opt);
 
     let batcher = Batcher {
         data,
