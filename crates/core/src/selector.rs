@@ -87,6 +87,10 @@ impl SelectorKind {
 /// The eligible node with the lowest cost-to-come is chosen (ties: lower expected Δt, then
 /// the older node). If no node is eligible, the node with the lowest expected Δt is chosen
 /// (exact ties: uniformly at random).
+///
+/// Nodes are visited in order of cost (then age), so the search stops at the first node
+/// costlier than the best eligible one: the model is asked about those nodes only
+/// ([`TemporalDistance::predict_ordered`]).
 #[derive(Debug, Clone)]
 pub struct TdcCutoff<T> {
     model: T,
@@ -95,7 +99,10 @@ pub struct TdcCutoff<T> {
     representative: [f32; NUM_BINS],
     ids: Vec<NodeId>,
     costs: Vec<u64>,
-    probs: Vec<[f32; NUM_BINS]>,
+    /// Insertion indices sorted by (cost, index).
+    by_cost: Vec<u32>,
+    /// Expected Δt of each node at the last selection (all of them when none was eligible).
+    expected: Vec<f32>,
 }
 
 impl<T: TemporalDistance> TdcCutoff<T> {
@@ -115,7 +122,8 @@ impl<T: TemporalDistance> TdcCutoff<T> {
             representative,
             ids: Vec::new(),
             costs: Vec::new(),
-            probs: Vec::new(),
+            by_cost: Vec::new(),
+            expected: Vec::new(),
         })
     }
 
@@ -139,10 +147,16 @@ impl<T: TemporalDistance> Selector for TdcCutoff<T> {
         self.model.clear();
         self.ids.clear();
         self.costs.clear();
+        self.by_cost.clear();
     }
 
     fn insert(&mut self, id: NodeId, observation: &[f32], cost: u64) -> Result<(), SelectError> {
+        let index = u32::try_from(self.ids.len())
+            .map_err(|_| SelectError::Model("more than u32::MAX nodes".into()))?;
         self.model.insert(observation).map_err(SelectError::Model)?;
+        let costs = &self.costs;
+        let at = self.by_cost.partition_point(|&j| costs[j as usize] <= cost);
+        self.by_cost.insert(at, index);
         self.ids.push(id);
         self.costs.push(cost);
         Ok(())
@@ -154,30 +168,46 @@ impl<T: TemporalDistance> Selector for TdcCutoff<T> {
         if n == 0 {
             return Err(SelectError::Empty);
         }
-        self.probs.resize(n, [0.0; NUM_BINS]);
-        self.model
-            .predict(goal, &mut self.probs)
-            .map_err(SelectError::Model)?;
-        // Best eligible: (cost, expected, index). Fallback: lowest expected Δt, ties broken
-        // uniformly at random (reservoir sampling): a goal that every node is equally far from,
-        // typically unreachable from all, says nothing about where to grow, and a fixed
-        // tie-break would re-expand the root every time.
+        // Best eligible: (cost, expected, index), over the nodes in (cost, index) order up to
+        // the first one costlier than the best so far.
+        let Self {
+            model,
+            below,
+            representative,
+            costs,
+            by_cost,
+            expected: expected_of,
+            ..
+        } = self;
+        expected_of.resize(n, 0.0);
         let mut eligible: Option<(u64, f32, usize)> = None;
-        let mut fallback: Option<(f32, usize)> = None;
-        let mut ties = 0u32;
-        for (i, p) in self.probs.iter().enumerate() {
-            let mut within = 0.0f32;
-            let mut expected = 0.0f32;
-            for ((pk, bk), rk) in p.iter().zip(&self.below).zip(&self.representative) {
-                within += bk * pk;
-                expected += rk * pk;
-            }
-            if within >= 0.5 {
-                let cost = self.costs[i];
-                if eligible.is_none_or(|e| (cost, expected) < (e.0, e.1)) {
+        model
+            .predict_ordered(goal, by_cost, &mut |i, p| {
+                let cost = costs[i];
+                if eligible.is_some_and(|e| cost > e.0) {
+                    return false;
+                }
+                let mut within = 0.0f32;
+                let mut expected = 0.0f32;
+                for ((pk, bk), rk) in p.iter().zip(below.iter()).zip(representative.iter()) {
+                    within += bk * pk;
+                    expected += rk * pk;
+                }
+                expected_of[i] = expected;
+                if within >= 0.5 && eligible.is_none_or(|e| (cost, expected) < (e.0, e.1)) {
                     eligible = Some((cost, expected, i));
                 }
-            } else if eligible.is_none() {
+                true
+            })
+            .map_err(SelectError::Model)?;
+        // Fallback, when no node is eligible (then every node was visited): lowest expected
+        // Δt, ties broken uniformly at random (reservoir sampling): a goal that every node is
+        // equally far from, typically unreachable from all, says nothing about where to grow,
+        // and a fixed tie-break would re-expand the root every time.
+        let mut fallback: Option<(f32, usize)> = None;
+        if eligible.is_none() {
+            let mut ties = 0u32;
+            for (i, &expected) in expected_of.iter().enumerate() {
                 match fallback {
                     Some((best, _)) if expected > best => {}
                     Some((best, _)) if expected == best => {
@@ -327,6 +357,113 @@ mod tests {
 
     fn rng() -> PlanRng {
         PlanRng::seed_from_u64(7)
+    }
+
+    /// [`LineDistance`] answering one node at a time, counting the nodes it was asked about.
+    struct CountingLine {
+        line: LineDistance,
+        asked: std::cell::Cell<usize>,
+    }
+
+    impl TemporalDistance for CountingLine {
+        fn clear(&mut self) {
+            self.line.clear();
+        }
+        fn insert(&mut self, o: &[f32]) -> Result<(), BoxError> {
+            self.line.insert(o)
+        }
+        fn len(&self) -> usize {
+            self.line.len()
+        }
+        fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
+            self.line.predict(goal, out)
+        }
+        fn predict_ordered(
+            &self,
+            goal: &[f32],
+            order: &[u32],
+            visit: &mut dyn FnMut(usize, &[f32; NUM_BINS]) -> bool,
+        ) -> Result<(), BoxError> {
+            self.line.predict_ordered(goal, order, &mut |i, p| {
+                self.asked.set(self.asked.get() + 1);
+                visit(i, p)
+            })
+        }
+    }
+
+    /// The selection rule computed over every node in insertion order: the nodes it may pick
+    /// (one, or every node of the lowest expected Δt when none is eligible).
+    fn brute_force(xs: &[f32], costs: &[u64], goal: f32, cutoff: f64) -> Vec<usize> {
+        let below = TemporalBins::below_weights(cutoff);
+        let key = |i: usize| {
+            let mut p = [0.0f32; NUM_BINS];
+            p[TemporalBins::bin_of(f64::from((goal - xs[i]).abs()))] = 1.0;
+            let within: f32 = p.iter().zip(&below).map(|(a, b)| a * b).sum();
+            let expected: f32 = (0..NUM_BINS)
+                .map(|k| p[k] * TemporalBins::representative(k) as f32)
+                .sum();
+            (within, expected)
+        };
+        let eligible = (0..xs.len()).filter(|&i| key(i).0 >= 0.5).min_by(|&a, &b| {
+            (costs[a], key(a).1)
+                .partial_cmp(&(costs[b], key(b).1))
+                .unwrap()
+        });
+        if let Some(e) = eligible {
+            return vec![e];
+        }
+        let best = (0..xs.len())
+            .map(|i| key(i).1)
+            .fold(f32::INFINITY, f32::min);
+        (0..xs.len()).filter(|&i| key(i).1 == best).collect()
+    }
+
+    #[test]
+    fn tdc_selection_in_cost_order_is_the_rule_over_all_nodes() {
+        let mut r = PlanRng::seed_from_u64(3);
+        let mut skipped = 0;
+        for trial in 0..200 {
+            let n = r.random_range(1..300);
+            let mut xs: Vec<f32> = (0..n).map(|i| (i * 40) as f32).collect();
+            for i in (1..n).rev() {
+                xs.swap(i, r.random_range(0..=i));
+            }
+            let costs: Vec<u64> = (0..n).map(|_| r.random_range(0..20) * 32).collect();
+            let goal = r.random_range(-200.0..(n as f32 * 40.0 + 200.0));
+            let cutoff = [8.0, 64.0, 128.0][trial % 3];
+            for counted in [false, true] {
+                let line = LineDistance { xs: vec![] };
+                let pick = if counted {
+                    let mut s = TdcCutoff::new(
+                        CountingLine {
+                            line,
+                            asked: 0.into(),
+                        },
+                        cutoff,
+                    )
+                    .unwrap();
+                    for (i, (x, &c)) in xs.iter().zip(&costs).enumerate() {
+                        s.insert(NodeId(i as u32), &[*x], c).unwrap();
+                    }
+                    let pick = s.select(Some(&[goal]), &mut rng()).unwrap();
+                    skipped += n - s.model().asked.get();
+                    pick
+                } else {
+                    let mut s = TdcCutoff::new(line, cutoff).unwrap();
+                    for (i, (x, &c)) in xs.iter().zip(&costs).enumerate() {
+                        s.insert(NodeId(i as u32), &[*x], c).unwrap();
+                    }
+                    s.select(Some(&[goal]), &mut rng()).unwrap()
+                };
+                let allowed = brute_force(&xs, &costs, goal, cutoff);
+                assert!(
+                    allowed.contains(&(pick.0 as usize)),
+                    "{trial}: {pick:?} {allowed:?}"
+                );
+            }
+        }
+        // Nodes costlier than the best eligible one are not asked about.
+        assert!(skipped > 0);
     }
 
     #[test]

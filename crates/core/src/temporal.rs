@@ -97,6 +97,28 @@ pub trait TemporalDistance {
     /// temporal distance from that node to `goal` (classes as in [`TemporalBins`]).
     /// `out.len()` equals `len()`.
     fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError>;
+
+    /// The class probabilities from the nodes `order` lists (insertion indices) to `goal`,
+    /// handed to `visit(node, probabilities)` in that order until `visit` returns `false`.
+    /// The probabilities are those [`TemporalDistance::predict`] gives. A model that can
+    /// evaluate one node at a time overrides this to skip the nodes never visited (the
+    /// TDC-cutoff selector stops at the first cost above its best eligible node's); the
+    /// default predicts every node first.
+    fn predict_ordered(
+        &self,
+        goal: &[f32],
+        order: &[u32],
+        visit: &mut dyn FnMut(usize, &[f32; NUM_BINS]) -> bool,
+    ) -> Result<(), BoxError> {
+        let mut all = vec![[0.0; NUM_BINS]; self.len()];
+        self.predict(goal, &mut all)?;
+        for &i in order {
+            if !visit(i as usize, &all[i as usize]) {
+                break;
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

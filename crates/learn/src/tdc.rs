@@ -1003,24 +1003,37 @@ impl Tdc {
     /// Class probabilities of `rows.len()` nodes with cached `us` (`rows × pair_hidden`)
     /// against the goal half `v`; uses the AVX2 build of the same code where the CPU has it
     /// (same operations in the same order, so the same bits).
-    fn rows(&self, us: &[f32], v: &[f32], rows: &mut [[f32; NUM_BINS]]) {
+    /// With `picks`, row `k` is node `picks[k]` of `us` instead of node `k`.
+    fn rows(&self, us: &[f32], picks: Option<&[u32]>, v: &[f32], rows: &mut [[f32; NUM_BINS]]) {
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is true only if the CPU reported AVX2 and FMA at load.
-            unsafe { self.rows_avx2(us, v, rows) };
+            unsafe { self.rows_avx2(us, picks, v, rows) };
             return;
         }
-        self.rows_plain(us, v, rows);
+        self.rows_plain(us, picks, v, rows);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn rows_avx2(&self, us: &[f32], v: &[f32], rows: &mut [[f32; NUM_BINS]]) {
-        self.rows_plain(us, v, rows);
+    unsafe fn rows_avx2(
+        &self,
+        us: &[f32],
+        picks: Option<&[u32]>,
+        v: &[f32],
+        rows: &mut [[f32; NUM_BINS]],
+    ) {
+        self.rows_plain(us, picks, v, rows);
     }
 
     #[inline(always)]
-    fn rows_plain(&self, us: &[f32], v: &[f32], rows: &mut [[f32; NUM_BINS]]) {
+    fn rows_plain(
+        &self,
+        us: &[f32],
+        picks: Option<&[u32]>,
+        v: &[f32],
+        rows: &mut [[f32; NUM_BINS]],
+    ) {
         let p = v.len();
         let mut h = [0f32; 512];
         let mut heap = Vec::new();
@@ -1030,8 +1043,18 @@ impl Tdc {
             heap.resize(p, 0.0);
             &mut heap
         };
-        for (o, u) in rows.iter_mut().zip(us.chunks_exact(p)) {
-            self.pair_probs(u, v, h, o);
+        match picks {
+            None => {
+                for (o, u) in rows.iter_mut().zip(us.chunks_exact(p)) {
+                    self.pair_probs(u, v, h, o);
+                }
+            }
+            Some(picks) => {
+                for (o, &i) in rows.iter_mut().zip(picks) {
+                    let i = i as usize;
+                    self.pair_probs(&us[i * p..(i + 1) * p], v, h, o);
+                }
+            }
         }
     }
 
@@ -1072,7 +1095,7 @@ impl Tdc {
         self.half(&self.node, &self.w1e, None, from, &mut u)?;
         self.half(&self.goal, &self.w1g, Some(&self.b1), to, &mut v)?;
         let mut out = [[0f32; NUM_BINS]];
-        self.rows(&u, &v, &mut out);
+        self.rows(&u, None, &v, &mut out);
         Ok(out[0])
     }
 
@@ -1091,7 +1114,7 @@ impl Tdc {
         self.check("prediction rows (one per inserted node)", out.len(), n)?;
         let mut v = Vec::with_capacity(p);
         self.half(&self.goal, &self.w1g, Some(&self.b1), goal, &mut v)?;
-        let run = |(rows, us): (&mut [[f32; NUM_BINS]], &[f32])| self.rows(us, &v, rows);
+        let run = |(rows, us): (&mut [[f32; NUM_BINS]], &[f32])| self.rows(us, None, &v, rows);
         if n >= self.parallel_threshold {
             out.par_chunks_mut(CHUNK)
                 .zip(self.cache.par_chunks(CHUNK * p))
@@ -1103,7 +1126,57 @@ impl Tdc {
         }
         Ok(())
     }
+
+    /// [`TemporalDistance::predict_ordered`] with this crate's error type: the nodes are
+    /// evaluated a block at a time (in parallel within a block from
+    /// [`Tdc::parallel_threshold`] nodes on), and no block after the one where `visit` stops.
+    pub fn predict_nodes_ordered(
+        &self,
+        goal: &[f32],
+        order: &[u32],
+        visit: &mut dyn FnMut(usize, &[f32; NUM_BINS]) -> bool,
+    ) -> Result<()> {
+        let p = self.config.dims.pair_hidden;
+        let n = self.cache.len() / p;
+        if let Some(&bad) = order.iter().find(|&&i| i as usize >= n) {
+            return Err(LearnError::Shape {
+                what: format!("node index for TDC {}", self.dir.display()),
+                expected: format!("below {n} (the inserted nodes)"),
+                actual: bad.to_string(),
+            });
+        }
+        let mut v = Vec::with_capacity(p);
+        self.half(&self.goal, &self.w1g, Some(&self.b1), goal, &mut v)?;
+        let parallel = n >= self.parallel_threshold;
+        let block = if parallel {
+            ORDERED_BLOCK_PARALLEL
+        } else {
+            ORDERED_BLOCK
+        };
+        let mut rows = vec![[0f32; NUM_BINS]; block.min(order.len())];
+        for picks in order.chunks(block) {
+            let rows = &mut rows[..picks.len()];
+            if parallel {
+                rows.par_chunks_mut(ORDERED_BLOCK)
+                    .zip(picks.par_chunks(ORDERED_BLOCK))
+                    .for_each(|(r, ix)| self.rows(&self.cache, Some(ix), &v, r));
+            } else {
+                self.rows(&self.cache, Some(picks), &v, rows);
+            }
+            for (&i, r) in picks.iter().zip(rows.iter()) {
+                if !visit(i as usize, r) {
+                    return Ok(());
+                }
+            }
+        }
+        Ok(())
+    }
 }
+
+/// Nodes per block of [`Tdc::predict_nodes_ordered`] (and per task within a parallel block).
+const ORDERED_BLOCK: usize = 64;
+/// Nodes per block of [`Tdc::predict_nodes_ordered`] when it runs in parallel.
+const ORDERED_BLOCK_PARALLEL: usize = 4 * ORDERED_BLOCK;
 
 /// `-0x1.9d1d9ep6 = ln 2^-149`: below it `exp(x)` is at most the smallest subnormal `f32`
 /// (+0 below `ln 2^-150`), and glibc computes it on a slow path that sets `errno`. The pair
@@ -1165,6 +1238,15 @@ impl TemporalDistance for Tdc {
         out: &mut [[f32; NUM_BINS]],
     ) -> std::result::Result<(), BoxError> {
         Ok(self.predict_nodes(goal, out)?)
+    }
+
+    fn predict_ordered(
+        &self,
+        goal: &[f32],
+        order: &[u32],
+        visit: &mut dyn FnMut(usize, &[f32; NUM_BINS]) -> bool,
+    ) -> std::result::Result<(), BoxError> {
+        Ok(self.predict_nodes_ordered(goal, order, visit)?)
     }
 }
 
@@ -1381,6 +1463,29 @@ mod tests {
             serial, portable,
             "AVX2 and portable builds of the kernel differ"
         );
+        // The ordered pass gives the same bits in any order, serial or parallel, and
+        // evaluates nothing past the node where the visitor stops.
+        let order: Vec<u32> = (0..nodes as u32)
+            .map(|i| (i * 337) % nodes as u32)
+            .collect();
+        for threshold in [usize::MAX, 1] {
+            tdc.set_parallel_threshold(threshold);
+            let mut seen = Vec::new();
+            tdc.predict_nodes_ordered(&goal, &order, &mut |i, p| {
+                assert_eq!(*p, serial[i], "node {i}");
+                seen.push(i);
+                true
+            })
+            .unwrap();
+            assert_eq!(seen, order.iter().map(|&i| i as usize).collect::<Vec<_>>());
+            let mut count = 0;
+            tdc.predict_nodes_ordered(&goal, &order, &mut |_, _| {
+                count += 1;
+                count < 100
+            })
+            .unwrap();
+            assert_eq!(count, 100);
+        }
         for r in [0usize, 5, 99, 650] {
             let (mut xi, mut xj) = (Vec::new(), Vec::new());
             norm.apply(data.state(r % data.rows()), &mut xi);
@@ -1436,6 +1541,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("prediction rows"), "{e}");
+        let e = tdc
+            .predict_nodes_ordered(&[0.0; 4], &[0, 1], &mut |_, _| true)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("node index") && e.contains("below 1"), "{e}");
         let e = TdcConfig {
             neg_fraction: 2.0,
             ..tiny_cfg()
