@@ -28,11 +28,43 @@ impl Layer {
         self.b.len()
     }
 
+    /// `y = W x + b` (then ReLU if `relu`); through the AVX2 build of the same code where the
+    /// CPU has it (the same operations in the same order, so the same bits: Rust does not fuse
+    /// a multiply and an add unless told to).
     pub(crate) fn forward(&self, x: &[f32], y: &mut [f32], relu: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2() {
+            // SAFETY: the CPU reported AVX2 and FMA.
+            unsafe { self.forward_avx2(x, y, relu) };
+            return;
+        }
+        self.forward_plain(x, y, relu);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2(&self, x: &[f32], y: &mut [f32], relu: bool) {
+        self.forward_plain(x, y, relu);
+    }
+
+    #[inline(always)]
+    pub(crate) fn forward_plain(&self, x: &[f32], y: &mut [f32], relu: bool) {
         for (o, (row, b)) in self.w.chunks_exact(self.inp).zip(&self.b).enumerate() {
             let v = dot(row, x) + b;
             y[o] = if relu { v.max(0.0) } else { v };
         }
+    }
+}
+
+/// Whether the CPU has AVX2 and FMA (detected once; the standard library caches it).
+pub(crate) fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -699,6 +731,30 @@ mod tests {
     use super::*;
     use crate::model::{Model, Source};
     use crate::{PlayData, TrainConfig, synthetic, train_on_data};
+
+    /// The AVX2 build of a layer gives the portable build's bits.
+    #[test]
+    fn a_layers_avx2_build_is_bit_identical() {
+        let (inp, out) = (23, 37);
+        let mut v = 0.3f32;
+        let mut next = || {
+            v = (v * 997.0 + 0.123).fract();
+            v - 0.5
+        };
+        let layer = Layer {
+            w: (0..inp * out).map(|_| next()).collect(),
+            b: (0..out).map(|_| next()).collect(),
+            inp,
+        };
+        let x: Vec<f32> = (0..inp).map(|_| next()).collect();
+        for relu in [false, true] {
+            let (mut a, mut b) = (vec![0f32; out], vec![0f32; out]);
+            layer.forward(&x, &mut a, relu);
+            layer.forward_plain(&x, &mut b, relu);
+            assert_eq!(a, b);
+            assert!(a.iter().any(|&y| y != 0.0));
+        }
+    }
 
     /// The plain path computes what the candle network computes.
     #[test]

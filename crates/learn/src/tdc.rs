@@ -47,7 +47,7 @@ use crate::checkpoint::{self, CheckpointMetrics, OPTIM_FILE, ResumeKey};
 use crate::data::{LayoutInfo, PlayData};
 use crate::error::{LearnError, Result, io_err};
 use crate::model::{Mlp, Params, Source};
-use crate::policy::{Layer, PlainMlp, dot, read_f32};
+use crate::policy::{Layer, PlainMlp, dot, has_avx2, read_f32};
 use crate::relabel::split_episodes;
 use crate::train::{Adam, Csv, Normalizer, TrainProgress, fmt_opt, make_device_ordinal, step_rng};
 
@@ -1326,17 +1326,6 @@ pub fn tdc_check(
         confusion,
         per_class_accuracy,
     })
-}
-
-fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 fn argmax(p: &[f32; NUM_BINS]) -> usize {
