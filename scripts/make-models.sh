@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
-# Regenerate every default model from fixed seeds (~95 min on 2 cores; Play-LMP ~43 of them):
+# Regenerate every default model from fixed seeds (~110 min on 2 cores; Play-LMP ~60 of them):
 #   play data (900 simulated minutes)                          -> out/play  (not committed)
 #   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
 #   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
-#   play + every round's corrections (DAgger-style aggregation, docs/policy.md)
-#                                                              -> models/policy-gcbc
+#   play + every round's corrections (DAgger-style aggregation, docs/policy.md); the last
+#   round's GCBC trained on to GCBC_STEPS steps                -> models/policy-gcbc
 #   Play-LMP on the same pooled data                           -> models/policy
-#   D_pi: 20,000 rollouts of the Play-LMP (the policy BELT plans with)    -> out/rollouts
+#   D_pi: 20,000 rollouts of the GCBC (BELT's default policy)  -> out/rollouts
 #   temporal distance classifier (play + D_pi)                 -> models/tdc
 #   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
 #   BELT's 2,500 goal samples drawn from D_pi                  -> models/goals.json
 # Each training run resumes when the script is rerun after an interruption; a finished run is
 # left as it is, and a finished data folder is not recorded again. MINUTES=... changes the
 # amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size,
+# GCBC_STEPS=... the shipped GCBC's training length,
 # PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.2 --pause-probability 0.1",
 # the mix of the models before 2026-12-15).
 set -euo pipefail
@@ -20,6 +21,7 @@ cd "$(dirname "$0")/.."
 MINUTES=${MINUTES:-900}
 ROUNDS=${ROUNDS:-2}
 CORRECTIONS=${CORRECTIONS:-20000}
+GCBC_STEPS=${GCBC_STEPS:-40000}
 PLAY_ARGS=${PLAY_ARGS:-}
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
 if [ -z "${BELT:-}" ]; then
@@ -42,10 +44,18 @@ for r in $(seq 1 "$ROUNDS"); do
   gcbc="out/train-gcbc-r$r"
   "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data "$data" --out "$gcbc" --seed 0
 done
+# The shipped GCBC (the ablation): the last round's run continued to GCBC_STEPS steps (its
+# first 20,000 are the round's, byte for byte; Polyak-averaged GCBCs keep improving with
+# length, docs/policy.md).
+if [ ! -d out/train-gcbc ]; then
+  cp -r "$gcbc" out/train-gcbc.partial
+  mv out/train-gcbc.partial out/train-gcbc
+fi
+"$BELT" train policy --arch gcbc --config models/train-gcbc.toml --steps "$GCBC_STEPS" --data "$data" --out out/train-gcbc --seed 0
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
-# D_pi from the policy BELT plans with, the Play-LMP (goals and latents are its tasks).
+# D_pi from the policy BELT plans with by default, the GCBC (goals are its tasks).
 if [ ! -f out/rollouts/rollouts.json ]; then
-  "$BELT" rollouts --policy out/train-lmp/policy --play out/play --count 20000 --seed 0 --out out/rollouts
+  "$BELT" rollouts --policy out/train-gcbc/policy --play out/play --count 20000 --seed 0 --out out/rollouts
 fi
 "$BELT" train tdc --data out/play,out/rollouts --out out/train-tdc --seed 0
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0
@@ -57,7 +67,7 @@ install_model() { # run-folder model-subfolder destination
   cp "$1/losses.csv" "$3/losses.csv"
 }
 install_model out/train-lmp policy models/policy
-install_model "$gcbc" policy models/policy-gcbc
+install_model out/train-gcbc policy models/policy-gcbc
 install_model out/train-tdc tdc models/tdc
 install_model out/train-task-model task-model models/task-model
 install_model out/train-action-model action-model models/action-model

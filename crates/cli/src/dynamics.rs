@@ -64,7 +64,7 @@ fn summary(r: &DynamicsTrainReport) -> String {
 #[derive(Debug, Args)]
 pub(crate) struct FreshArgs {
     /// Policy that collects the fresh rollouts (for the task model: the one it was trained on).
-    #[arg(long, default_value = "models/policy")]
+    #[arg(long, default_value = "models/policy-gcbc")]
     policy: PathBuf,
     /// Minutes of fresh play to draw starts and goals from.
     #[arg(long, default_value_t = FreshData::default().play_minutes)]

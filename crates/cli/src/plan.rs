@@ -19,9 +19,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// Where the learned pieces are (defaults: the committed models).
 #[derive(Debug, Args, Clone)]
 pub struct ModelArgs {
-    /// Policy folder (default: the Play-LMP; its latent plans are part of each planned task,
-    /// as in the paper).
-    #[arg(long, default_value = "models/policy")]
+    /// Policy folder (default: the Play-GCBC, the best goal reacher of the shipped policies,
+    /// docs/policy.md; with `models/policy`, the Play-LMP, each planned task also carries a
+    /// latent plan, as in the paper).
+    #[arg(long, default_value = "models/policy-gcbc")]
     policy: PathBuf,
     /// Temporal distance classifier folder (TDC-cutoff selector).
     #[arg(long, default_value = "models/tdc")]
@@ -249,9 +250,10 @@ pub struct ExecuteArgs {
     /// Seed of the executions.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Policy folder (default: the Play-LMP; its latent plans are part of each planned task,
-    /// as in the paper).
-    #[arg(long, default_value = "models/policy")]
+    /// Policy folder (default: the Play-GCBC, the best goal reacher of the shipped policies,
+    /// docs/policy.md; with `models/policy`, the Play-LMP, each planned task also carries a
+    /// latent plan, as in the paper).
+    #[arg(long, default_value = "models/policy-gcbc")]
     policy: PathBuf,
     /// Draw the first execution into this folder: every `--every` steps and each edge's end
     /// (exec_STEP.png).

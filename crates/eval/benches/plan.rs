@@ -21,7 +21,9 @@ fn models() -> Models {
         LearnedModels::load_available(&dir.join("task-model"), &dir.join("action-model"), &layout)
             .expect("learned models");
     Models {
-        policy: Arc::new(Policy::load_for_layout(dir.join("policy"), &layout).expect("policy")),
+        policy: Arc::new(
+            Policy::load_for_layout(dir.join("policy-gcbc"), &layout).expect("policy"),
+        ),
         tdc: Some(Arc::new(
             Tdc::load_for_layout(dir.join("tdc"), &layout).expect("tdc"),
         )),
