@@ -21,7 +21,7 @@ cd "$(dirname "$0")/.."
 MINUTES=${MINUTES:-900}
 ROUNDS=${ROUNDS:-2}
 CORRECTIONS=${CORRECTIONS:-20000}
-GCBC_STEPS=${GCBC_STEPS:-40000}
+GCBC_STEPS=${GCBC_STEPS:-80000}
 PLAY_ARGS=${PLAY_ARGS:-}
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
 if [ -z "${BELT:-}" ]; then
