@@ -5,7 +5,7 @@ use belt_eval::corrective::{CorrectionConfig, record_corrections};
 use belt_eval::goal_reaching::{ActionMode, GoalReachingConfig, policy_check, policy_trace};
 use belt_eval::layout::{ACTION_NAMES, layout_info};
 use belt_eval::play::record_play;
-use belt_eval::rollouts::collect_rollouts;
+use belt_eval::rollouts::{RolloutConfig, collect_rollouts_with};
 use belt_learn::tdc::{TdcConfig, tdc_check, train_tdc};
 use belt_learn::{Arch, PlayData, Policy, TrainConfig, progress_bar, train_on_data};
 use belt_playground::play::PlayConfig;
@@ -493,6 +493,10 @@ pub struct RolloutsArgs {
     /// Number of rollouts.
     #[arg(long, default_value_t = 1000)]
     count: usize,
+    /// Fraction of rollouts whose goal is any play state (as BELT samples its goals) instead of
+    /// one 32-96 steps ahead of the start, in [0, 1].
+    #[arg(long, default_value_t = RolloutConfig::default().any_goal_fraction)]
+    any_goal_fraction: f64,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -513,11 +517,16 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
         ProgressStyle::with_template("rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?
             .progress_chars("=> "),
     );
-    let report = collect_rollouts(
+    let cfg = RolloutConfig {
+        seed: args.seed,
+        any_goal_fraction: args.any_goal_fraction,
+        ..RolloutConfig::default()
+    };
+    let report = collect_rollouts_with(
         &policy,
         &args.play,
         args.count,
-        args.seed,
+        &cfg,
         &args.out,
         |done, _| bar.set_position(done as u64),
     )

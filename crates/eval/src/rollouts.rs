@@ -4,7 +4,10 @@
 //! Each rollout: a play row `r` drawn uniformly (among rows with at least
 //! [`RolloutConfig::dt_min`] steps left in their episode), goal = play row `r + Δt` with
 //! `Δt ∈ [dt_min, dt_max]` (clipped to the episode), latent `z` from the plan proposal, the
-//! policy run for `T ∈` [`RolloutConfig::horizons`] steps.
+//! policy run for `T ∈` [`RolloutConfig::horizons`] steps. With probability
+//! [`RolloutConfig::any_goal_fraction`] the goal is instead a play row drawn uniformly from the
+//! whole stream, as BELT draws its goal samples (states from anywhere, unrelated to the node it
+//! grows), so that the task model is trained on the queries the planner makes.
 //!
 //! **Start states.** Play data stores observations only, so the start is *re-simulated*: a
 //! [`StartPose`] is derived from the play observation at `r` (grasp-centre position, yaw from
@@ -43,6 +46,11 @@ pub struct RolloutConfig {
     pub dt_min: usize,
     /// Largest goal offset in the play stream.
     pub dt_max: usize,
+    /// Fraction of rollouts whose goal is any play row (drawn uniformly over the stream)
+    /// instead of one `dt_min..=dt_max` steps ahead of the start. Default 0: with 0.5 the task
+    /// model predicted fewer completions (BELT-task found 26% of Chain-2 plans instead of 73%)
+    /// and the plans executed no better (feasible 2% against 1%; docs/results.md).
+    pub any_goal_fraction: f64,
     /// Seed; rollout `k` uses stream `k + 1`.
     pub seed: u64,
     /// Play rows tried for a re-simulated start before falling back to a fresh reset.
@@ -57,6 +65,7 @@ impl Default for RolloutConfig {
             horizons: vec![32, 64, 96],
             dt_min: 32,
             dt_max: 96,
+            any_goal_fraction: 0.0,
             seed: 0,
             start_tries: 8,
             batch: 2048,
@@ -232,7 +241,11 @@ fn one_rollout(
                 }
             }
         }
-        let (r, g) = chosen.unwrap_or((0, 0));
+        let (r, mut g) = chosen.unwrap_or((0, 0));
+        // No draw at 0, so that setting reproduces the collections made before the option.
+        if cfg.any_goal_fraction > 0.0 && rng.random_bool(cfg.any_goal_fraction) {
+            g = rng.random_range(0..play.rows());
+        }
         let start = match start_obs {
             Some(o) => o,
             None => {
@@ -340,6 +353,13 @@ pub fn collect_rollouts_with(
             "1 <= dt_min <= dt_max",
         );
     }
+    if !(0.0..=1.0).contains(&cfg.any_goal_fraction) {
+        return bad(
+            "any_goal_fraction",
+            cfg.any_goal_fraction.to_string(),
+            "a fraction in [0, 1]",
+        );
+    }
     let play = PlayData::load(play_dir)?;
     let layout = &play.sidecar.meta.layout;
     if layout.hash != policy.config().layout.hash {
@@ -382,6 +402,7 @@ pub fn collect_rollouts_with(
         policy_weights_hash: policy.config().weights_hash.clone(),
         seed: cfg.seed,
         start_mode: "re-simulated from the play observation via reset_to_pose; fresh symbolic reset as fallback".into(),
+        any_goal_fraction: Some(cfg.any_goal_fraction),
         data_hash: String::new(),
     };
     let mut writer = RolloutWriter::create(out_dir, meta, info)?;

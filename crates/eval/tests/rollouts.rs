@@ -67,7 +67,7 @@ fn rollouts_are_deterministic_and_readable() {
     }
     assert!(valid * 10 >= total * 7, "{valid} of {total} valid");
 
-    let run = |threads: usize, out: &str| {
+    let run = |threads: usize, out: &str, any_goal_fraction: f64| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -82,6 +82,7 @@ fn rollouts_are_deterministic_and_readable() {
                     &RolloutConfig {
                         seed: 9,
                         batch: 3,
+                        any_goal_fraction,
                         ..RolloutConfig::default()
                     },
                     &out,
@@ -91,8 +92,8 @@ fn rollouts_are_deterministic_and_readable() {
             .unwrap();
         (report, out)
     };
-    let (r1, a) = run(1, "a");
-    let (r2, b) = run(2, "b");
+    let (r1, a) = run(1, "a", 0.0);
+    let (r2, b) = run(2, "b", 0.0);
     assert_eq!(r1, r2);
     assert_eq!(r1.rollouts, 5);
     for f in ["play.parquet", "rollouts.parquet"] {
@@ -113,6 +114,32 @@ fn rollouts_are_deterministic_and_readable() {
         assert!((1..=96).contains(&dt), "{info:?}");
         assert_eq!(info.goal.as_slice(), play.state(info.goal_row as usize));
     }
+    assert_eq!(data.sidecar.any_goal_fraction, Some(0.0));
+
+    // Goals from anywhere in the stream (as BELT samples them): recorded, and not only ahead.
+    let (_, anywhere) = run(2, "anywhere", 1.0);
+    let data = RolloutData::load(&anywhere).unwrap();
+    assert_eq!(data.sidecar.any_goal_fraction, Some(1.0));
+    let ahead = |info: &belt_learn::RolloutInfo| {
+        (info.play_row + 1..=info.play_row + 96).contains(&info.goal_row)
+    };
+    assert!(data.infos.iter().any(|i| !ahead(i)), "{:?}", data.infos);
+    for info in &data.infos {
+        assert_eq!(info.goal.as_slice(), play.state(info.goal_row as usize));
+    }
+    let e = collect_rollouts_with(
+        &policy,
+        &play_dir,
+        1,
+        &RolloutConfig {
+            any_goal_fraction: 1.5,
+            ..RolloutConfig::default()
+        },
+        &dir.path().join("bad"),
+        |_, _| {},
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("any_goal_fraction"), "{e}");
 
     // The default entry point and the TDC accept the rollout folder as play data.
     let c = dir.path().join("c");

@@ -54,6 +54,7 @@ fn write_data(dir: &Path) {
         policy_weights_hash: "bench".into(),
         seed: 0,
         start_mode: "bench".into(),
+        any_goal_fraction: None,
         data_hash: String::new(),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(0);

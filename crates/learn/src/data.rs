@@ -637,6 +637,10 @@ pub struct RolloutSidecar {
     pub seed: u64,
     /// How start states were obtained (free text, for the record).
     pub start_mode: String,
+    /// Fraction of rollouts whose goal was any play row rather than one ahead of the start
+    /// (`None`: written before the option existed, when every goal was ahead).
+    #[serde(default)]
+    pub any_goal_fraction: Option<f64>,
     /// FNV-1a hash of `rollouts.parquet`.
     pub data_hash: String,
 }

@@ -51,6 +51,7 @@ fn toy_rollouts(dir: &Path, n: usize, seed: u64) {
         policy_weights_hash: "toy-policy".into(),
         seed,
         start_mode: "toy".into(),
+        any_goal_fraction: None,
         data_hash: String::new(),
     };
     let mut w = RolloutWriter::create(dir, synthetic::meta(seed), info).unwrap();
