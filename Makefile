@@ -35,9 +35,11 @@ demo: setup
 	@echo "== BELT + task model on the playground (2500 samples, T in {32,64,96}, TDC cutoff 64)."
 	./target/release/belt plan --chain $(DEMO_CHAIN) --start 2 --model task --seed 0 --out out/demo/plan.json --frames out/demo/plan
 	./target/release/belt execute out/demo/plan.json --replays 9 --seed 0 --frames out/demo/execution
-	@echo "== Table 1 rows on $(DEMO_CHAINS) Chain-4 chains (results resume from out/demo/eval.jsonl)."
-	./target/release/belt eval --methods belt-task,chain-lmp --chains $(DEMO_CHAINS) --seed 1 --out out/demo/eval.jsonl
-	./target/release/belt report out/demo/eval.jsonl --out out/demo/report | sed -n '1,8p'
+	@echo "== Table 1 rows on $(DEMO_CHAINS) Chain-4 chains (results resume from out/demo/eval-<models>.jsonl)."
+	@# One results file per set of committed models: a rerun resumes, new models start afresh.
+	m=$$(cat models/*/*.safetensors models/goals.json | sha256sum | cut -c1-12); \
+	./target/release/belt eval --methods belt-task,chain-lmp --chains $(DEMO_CHAINS) --seed 1 --out out/demo/eval-$$m.jsonl && \
+	./target/release/belt report out/demo/eval-$$m.jsonl --out out/demo/report | sed -n '1,8p'
 	@echo "pictures: out/demo/skills/, out/demo/plan/ (planned states), out/demo/execution/ (first execution)"
 
 # Regenerate every default model from fixed seeds (scripts/make-models.sh; ~120 min on 2 cores);
