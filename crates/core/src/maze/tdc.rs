@@ -181,21 +181,7 @@ impl TemporalDistance for MazeTdc {
     }
 
     fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
-        if goal.len() != super::OBS_DIM {
-            return Err(format!(
-                "maze goal must have {} entries, got {}",
-                super::OBS_DIM,
-                goal.len()
-            )
-            .into());
-        }
-        let pos = [goal[0], goal[1]];
-        let goal = GoalCache {
-            pos,
-            room: self.world.room(pos),
-            lamps: lamps_of(goal),
-            from_door: self.door_segments(pos),
-        };
+        let goal = self.goal_cache(goal)?;
         let one = |(n, o): (&NodeCache, &mut [f32; NUM_BINS])| {
             self.probabilities(self.steps(n, &goal), o);
         };
@@ -209,6 +195,48 @@ impl TemporalDistance for MazeTdc {
             self.nodes.iter().zip(out.iter_mut()).for_each(one);
         }
         Ok(())
+    }
+
+    fn predict_ordered(
+        &self,
+        goal: &[f32],
+        order: &[u32],
+        visit: &mut dyn FnMut(usize, &[f32; NUM_BINS]) -> bool,
+    ) -> Result<(), BoxError> {
+        let goal = self.goal_cache(goal)?;
+        let mut p = [0.0; NUM_BINS];
+        for &i in order {
+            let n = self
+                .nodes
+                .get(i as usize)
+                .ok_or_else(|| format!("node {i} of {} inserted", self.nodes.len()))?;
+            self.probabilities(self.steps(n, &goal), &mut p);
+            if !visit(i as usize, &p) {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl MazeTdc {
+    /// The goal side of a prediction.
+    fn goal_cache(&self, goal: &[f32]) -> Result<GoalCache, BoxError> {
+        if goal.len() != super::OBS_DIM {
+            return Err(format!(
+                "maze goal must have {} entries, got {}",
+                super::OBS_DIM,
+                goal.len()
+            )
+            .into());
+        }
+        let pos = [goal[0], goal[1]];
+        Ok(GoalCache {
+            pos,
+            room: self.world.room(pos),
+            lamps: lamps_of(goal),
+            from_door: self.door_segments(pos),
+        })
     }
 }
 
@@ -283,6 +311,33 @@ mod tests {
         let mut out = [[0.0; NUM_BINS]];
         tdc.predict(&goal.0, &mut out).unwrap();
         out[0]
+    }
+
+    #[test]
+    fn the_ordered_pass_gives_the_batched_probabilities_and_stops() {
+        let mut tdc = MazeTdc::new(Arc::new(World::default()));
+        let nodes: Vec<MazeState> = (0..40)
+            .map(|i| MazeState::at(0.5 + (i % 8) as f32, 0.5 + (i / 8) as f32))
+            .collect();
+        for n in &nodes {
+            tdc.insert(&n.0).unwrap();
+        }
+        let goal = MazeState::at(3.0, 2.0);
+        let mut all = vec![[0.0; NUM_BINS]; nodes.len()];
+        tdc.predict(&goal.0, &mut all).unwrap();
+        let order: Vec<u32> = (0..nodes.len() as u32).rev().collect();
+        let mut seen = Vec::new();
+        tdc.predict_ordered(&goal.0, &order, &mut |i, p| {
+            assert_eq!(*p, all[i], "node {i}");
+            seen.push(i);
+            seen.len() < 25
+        })
+        .unwrap();
+        assert_eq!(seen, (15..40).rev().collect::<Vec<_>>());
+        let e = tdc
+            .predict_ordered(&goal.0, &[40], &mut |_, _| true)
+            .unwrap_err();
+        assert!(e.to_string().contains("node 40 of 40"), "{e}");
     }
 
     #[test]
