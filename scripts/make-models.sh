@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate every default model from fixed seeds (~120 min on 2 cores; Play-LMP ~60 of them, GCBC ~45):
+# Regenerate every default model from fixed seeds (~3 h on 2 cores; Play-LMP ~2 h of them, GCBC ~45 min):
 #   play data (900 simulated minutes)                          -> out/play  (not committed)
 #   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
 #   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
