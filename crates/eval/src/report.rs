@@ -1,10 +1,15 @@
 //! Tables and the bias figure from evaluation records (paper Table 1, Table 2, appendix
 //! "Biasing the Search").
 //!
-//! Rates are over the chains a method applies to. *Solution found*: the planner's detector
-//! accepts its planned path. *Success rate*: executions the chain detector accepts, over all
-//! executions, a chain without a plan counting as failed executions. *Feasible*: chains with
-//! at least one accepted execution.
+//! Rates follow the paper's Table 1 caption: "plan robustness is measured by the percent of
+//! solutions executed successfully (success rate) and if there was at least one successful in
+//! nine attempts (feasible)". *Solution found*: applicable chains whose planned path the
+//! planner's detector accepts. For a planner, *success rate* and *feasible* are over its found
+//! plans (only those are executed): accepted executions over all executions of found plans,
+//! and found plans with at least one accepted execution. For a method without a planning step
+//! (the LMP baselines) they are over the applicable chains. *Feasible, of chains* is the
+//! per-chain figure for every method: applicable chains with at least one accepted execution
+//! (for a planner, solution found × feasible).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -27,10 +32,14 @@ pub struct MethodRow {
     pub applicable: usize,
     /// Fraction of applicable chains with a plan found (planners only).
     pub solution_found: Option<f64>,
-    /// Fraction of executions accepted, chains without a plan counting as failures.
-    pub success_rate: f64,
+    /// Fraction of executions accepted: of found plans' executions for a planner, of all
+    /// executions otherwise. `None` when nothing was executed.
+    pub success_rate: Option<f64>,
+    /// Fraction with at least one accepted execution: of found plans for a planner, of
+    /// applicable chains otherwise. `None` when nothing was executed.
+    pub feasible: Option<f64>,
     /// Fraction of applicable chains with at least one accepted execution.
-    pub feasible: f64,
+    pub feasible_of_chains: f64,
     /// Mean planning time (s), planners only.
     pub plan_seconds: Option<f64>,
     /// Mean cost of found plans (control steps), planners only.
@@ -42,12 +51,14 @@ pub struct MethodRow {
 pub struct Rates {
     /// Chains in the subset.
     pub chains: usize,
-    /// Solution found.
+    /// Solution found (1 for a method without a planning step).
     pub solution_found: f64,
-    /// Success rate.
-    pub success_rate: f64,
-    /// Feasible.
-    pub feasible: f64,
+    /// Success rate (over found plans' executions for a planner); `None`: nothing executed.
+    pub success_rate: Option<f64>,
+    /// Feasible (over found plans for a planner); `None`: nothing executed.
+    pub feasible: Option<f64>,
+    /// Chains with at least one accepted execution, over all chains of the subset.
+    pub feasible_of_chains: f64,
 }
 
 /// One row of Table 2: chains containing a task of one family.
@@ -102,17 +113,21 @@ fn mean(xs: impl Iterator<Item = f64>) -> Option<f64> {
 
 fn rates(recs: &[&EvalRecord], replays: usize) -> Rates {
     let n = recs.len().max(1) as f64;
-    let found = recs
+    // A planner executes only its found plans; the other methods execute every chain.
+    let executed: Vec<&EvalRecord> = recs
         .iter()
-        .filter(|r| r.solution_found.unwrap_or(r.replays > 0))
-        .count();
-    let succ: usize = recs.iter().map(|r| r.successes).sum();
-    let denom = (recs.len() * replays.max(1)).max(1) as f64;
+        .copied()
+        .filter(|r| r.solution_found.unwrap_or(true))
+        .collect();
+    let m = executed.len();
+    let succ: usize = executed.iter().map(|r| r.successes).sum();
+    let feasible = executed.iter().filter(|r| r.feasible()).count();
     Rates {
         chains: recs.len(),
-        solution_found: found as f64 / n,
-        success_rate: succ as f64 / denom,
-        feasible: recs.iter().filter(|r| r.feasible()).count() as f64 / n,
+        solution_found: m as f64 / n,
+        success_rate: (m > 0).then(|| succ as f64 / (m * replays.max(1)) as f64),
+        feasible: (m > 0).then(|| feasible as f64 / m as f64),
+        feasible_of_chains: feasible as f64 / n,
     }
 }
 
@@ -154,6 +169,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             solution_found: planner.then_some(r.solution_found),
             success_rate: r.success_rate,
             feasible: r.feasible,
+            feasible_of_chains: r.feasible_of_chains,
             plan_seconds: mean(app.iter().filter_map(|r| r.plan_seconds)),
             mean_cost: mean(
                 app.iter()
@@ -192,7 +208,10 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             let sim = family_rates(&sim_m, fam);
             let task = family_rates(&task_m, fam);
             let success_ratio = match (&sim, &task) {
-                (Some(s), Some(t)) if s.success_rate > 0.0 => Some(t.success_rate / s.success_rate),
+                (Some(s), Some(t)) => match (s.success_rate, t.success_rate) {
+                    (Some(a), Some(b)) if a > 0.0 => Some(b / a),
+                    _ => None,
+                },
                 _ => None,
             };
             FamilyRow {
@@ -205,7 +224,11 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         .collect();
     let mut bias = Vec::new();
     for (method, chains) in &by {
-        let Some(rest) = method.strip_prefix("belt-") else {
+        // The bias figure compares the paper's selection rules; `+progress` is not one.
+        let Some(rest) = method
+            .strip_prefix("belt-")
+            .filter(|r| !r.ends_with("+progress"))
+        else {
             continue;
         };
         let Some((model, sel)) = rest.split_once(':') else {
@@ -253,19 +276,20 @@ impl Report {
         let _ = writeln!(s, "## Table 1: Chain-{}\n", self.length);
         let _ = writeln!(
             s,
-            "| method | chains | applicable | solution found | success rate | feasible | plan time (s) | mean cost |"
+            "| method | chains | applicable | solution found | success rate | feasible | feasible, of chains | plan time (s) | mean cost |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         for r in &self.table1 {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.method,
                 r.chains,
                 r.applicable,
                 opt(r.solution_found, pct),
-                pct(r.success_rate),
-                pct(r.feasible),
+                opt(r.success_rate, pct),
+                opt(r.feasible, pct),
+                pct(r.feasible_of_chains),
                 opt(r.plan_seconds, |t| format!("{t:.2}")),
                 opt(r.mean_cost, |c| format!("{c:.0}")),
             );
@@ -286,8 +310,8 @@ impl Report {
             Some(r) => format!(
                 "{} | {} | {}",
                 pct(r.solution_found),
-                pct(r.success_rate),
-                pct(r.feasible)
+                opt(r.success_rate, pct),
+                opt(r.feasible, pct)
             ),
             None => "-- | -- | --".into(),
         };
@@ -451,4 +475,68 @@ pub fn bias_figure(rep: &Report, path: &Path) -> Result<()> {
         path: path.to_path_buf(),
         source,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(method: &str, chain: usize, found: Option<bool>, successes: usize) -> EvalRecord {
+        let executed = found.unwrap_or(true);
+        EvalRecord {
+            method: method.into(),
+            length: 2,
+            chain_index: chain,
+            chain: "open_drawer,push_red".into(),
+            start: String::new(),
+            applicable: true,
+            solution_found: found,
+            tasks_done: None,
+            replays: if executed { 9 } else { 0 },
+            successes,
+            plan_seconds: found.map(|_| 0.1),
+            cost: None,
+            search_size: None,
+            policy: None,
+        }
+    }
+
+    #[test]
+    fn planner_rates_are_over_found_plans_and_oracle_rates_over_chains() {
+        // A planner: 4 chains, 2 plans found, one of them executed 3 times out of 9.
+        let mut recs = vec![
+            rec("belt-task", 0, Some(true), 3),
+            rec("belt-task", 1, Some(true), 0),
+            rec("belt-task", 2, Some(false), 0),
+            rec("belt-task", 3, Some(false), 0),
+        ];
+        // An execution-only method: 4 chains, 2 feasible, 1 + 9 accepted executions.
+        recs.extend([
+            rec("chain-lmp", 0, None, 1),
+            rec("chain-lmp", 1, None, 9),
+            rec("chain-lmp", 2, None, 0),
+            rec("chain-lmp", 3, None, 0),
+        ]);
+        // A planner that finds nothing has no success rate.
+        recs.push(rec("cem-task", 0, Some(false), 0));
+        let rep = report(&recs).unwrap();
+        let row = |m: &str| rep.table1.iter().find(|r| r.method == m).unwrap().clone();
+        let belt = row("belt-task");
+        assert_eq!(belt.solution_found, Some(0.5));
+        assert_eq!(belt.success_rate, Some(3.0 / 18.0));
+        assert_eq!(belt.feasible, Some(0.5));
+        assert_eq!(belt.feasible_of_chains, 0.25);
+        let oracle = row("chain-lmp");
+        assert_eq!(oracle.solution_found, None);
+        assert_eq!(oracle.success_rate, Some(10.0 / 36.0));
+        assert_eq!(oracle.feasible, Some(0.5));
+        assert_eq!(oracle.feasible_of_chains, 0.5);
+        let cem = row("cem-task");
+        assert_eq!((cem.success_rate, cem.feasible), (None, None));
+        assert_eq!(cem.feasible_of_chains, 0.0);
+        assert!(
+            rep.markdown()
+                .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
+        );
+    }
 }
