@@ -141,6 +141,11 @@ pub struct PlanArgs {
     /// Node selector: tdc, l2 or uniform.
     #[arg(long, default_value = "tdc")]
     selector: String,
+    /// Prefer, among the nodes the TDC selector finds eligible, those whose path has done
+    /// more of the chain, then the cheapest (not in the paper, which picks the cheapest:
+    /// docs/results.md measures both).
+    #[arg(long)]
+    progress_first: bool,
     #[command(flatten)]
     planner: PlannerArgs,
     #[command(flatten)]
@@ -195,7 +200,10 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     let settings = PlanSettings {
         model,
         selector,
-        planner: args.planner.config(),
+        planner: PlannerConfig {
+            progress_first: args.progress_first,
+            ..args.planner.config()
+        },
         seed: args.seed,
     };
     let out = plan_chain(&problem, &models, &settings)?;
@@ -210,13 +218,14 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     let summary = serde_json::json!({
         "chain": problem.name(), "start": problem.start.to_string(), "solved": out.solved,
         "tasks_done": out.tasks_done, "edges": out.edges.len(), "cost": out.cost,
-        "nodes": out.nodes, "seconds": out.seconds,
+        "nodes": out.nodes, "nodes_by_tasks_done": out.nodes_by_tasks_done,
+        "seconds": out.seconds,
     });
     if args.json {
         println!("{summary}");
     } else {
         println!(
-            "{} from {}: {} ({} of {} tasks, {} edges, cost {} steps, {} nodes, {:.2} s)",
+            "{} from {}: {} ({} of {} tasks, {} edges, cost {} steps, {} nodes (by tasks done: {:?}), {:.2} s)",
             problem.name(),
             problem.start,
             if out.solved { "solved" } else { "not solved" },
@@ -225,6 +234,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
             out.edges.len(),
             out.cost,
             out.nodes,
+            out.nodes_by_tasks_done,
             out.seconds
         );
     }
@@ -262,7 +272,7 @@ pub struct ExecuteArgs {
     /// Frame interval (control steps) of `--frames`.
     #[arg(long, default_value_t = 30)]
     every: usize,
-    /// Print `{"replays":N,"successes":K,"verdicts":[..]}` as the last line.
+    /// Print `{"replays":N,"successes":K,"verdicts":[..],"tasks_done":[..]}` as the last line.
     #[arg(long)]
     json: bool,
 }
@@ -303,18 +313,26 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     }
     let verdicts: Vec<bool> = traced.iter().map(|(ok, _)| *ok).collect();
     let ok = verdicts.iter().filter(|&&v| v).count();
+    let detector = plan.problem.detector();
+    let tasks_done: Vec<usize> = traced
+        .iter()
+        .map(|(_, traj)| detector.tasks_done_whole(traj))
+        .collect();
     if args.json {
         println!(
             "{}",
             serde_json::json!({"chain": plan.problem.name(), "planned_solved": plan.solved,
-                "replays": verdicts.len(), "successes": ok, "verdicts": verdicts})
+                "replays": verdicts.len(), "successes": ok, "verdicts": verdicts,
+                "tasks_done": tasks_done})
         );
     } else {
         println!(
-            "{}: {ok} of {} executions succeeded (plan {})",
+            "{}: {ok} of {} executions succeeded (plan {}; chain tasks done per execution {:?} of {})",
             plan.problem.name(),
             verdicts.len(),
-            if plan.solved { "solved" } else { "unsolved" }
+            if plan.solved { "solved" } else { "unsolved" },
+            tasks_done,
+            plan.problem.tasks.len()
         );
     }
     Ok(())

@@ -22,6 +22,27 @@ pub struct PlannerConfig {
     /// Whether solution nodes are offered to the selector for further expansion. Off by
     /// default: every descendant of a solution is a costlier solution.
     pub expand_solutions: bool,
+    /// Offer nodes to the selector ordered by how much of the task their path has done (the
+    /// detector's [`SuccessDetector::score`]) before cost-to-come: among the nodes a
+    /// cost-aware selector ([`crate::TdcCutoff`]) finds eligible, the most advanced wins and
+    /// cost-to-come breaks ties. Off by default, as in the paper, whose selection is by
+    /// cost-to-come alone and whose detector is a binary black box. Where the task's
+    /// progress is invisible in the state (a transient event such as a button press), nodes
+    /// that have done it look like their cheaper parents and are almost never expanded;
+    /// this makes the search go on from them. Selectors that ignore cost are unaffected.
+    pub progress_first: bool,
+}
+
+/// The cost a node is offered to the selector with: its cost-to-come, or with
+/// `progress_first` its score's shortfall from 1 first (in 2^20 steps) and its cost-to-come
+/// (capped at 2^40 - 1 control steps) second, packed so that integer order is that order.
+pub fn selection_cost(progress_first: bool, score: f64, cost: u64) -> u64 {
+    const COST_BITS: u32 = 40;
+    if !progress_first {
+        return cost;
+    }
+    let shortfall = ((1.0 - score).clamp(0.0, 1.0) * f64::from(1u32 << 20)).round() as u64;
+    (shortfall << COST_BITS) | cost.min((1u64 << COST_BITS) - 1)
 }
 
 impl Default for PlannerConfig {
@@ -32,6 +53,7 @@ impl Default for PlannerConfig {
             time_budget: None,
             stop_at_first_solution: false,
             expand_solutions: false,
+            progress_first: false,
         }
     }
 }
@@ -218,8 +240,17 @@ where
         let root_solved = self.detector.is_success(&root_progress);
         let mut tree = Tree::new(start, root_progress);
         self.selector.clear();
+        let root_cost = selection_cost(
+            self.config.progress_first,
+            self.detector.score(&tree[NodeId::ROOT].progress),
+            0,
+        );
         self.selector
-            .insert(NodeId::ROOT, tree[NodeId::ROOT].state.observation(), 0)
+            .insert(
+                NodeId::ROOT,
+                tree[NodeId::ROOT].state.observation(),
+                root_cost,
+            )
             .map_err(|source| PlanError::Select {
                 iteration: 0,
                 source,
@@ -319,7 +350,11 @@ where
             }
             if !dead && (!solved || self.config.expand_solutions) {
                 self.selector
-                    .insert(id, tree[id].state.observation(), cost)
+                    .insert(
+                        id,
+                        tree[id].state.observation(),
+                        selection_cost(self.config.progress_first, score, cost),
+                    )
                     .map_err(|source| PlanError::Select { iteration, source })?;
             }
             let t5 = Instant::now();

@@ -23,7 +23,9 @@ pub trait Selector {
     /// Forget every node (called at the start of each plan).
     fn clear(&mut self);
 
-    /// Make a node available for expansion.
+    /// Make a node available for expansion. `cost` orders nodes for a cost-aware selector
+    /// (lower is preferred): the cost-to-come, or with [`crate::PlannerConfig::progress_first`]
+    /// the packed [`crate::selection_cost`].
     fn insert(&mut self, id: NodeId, observation: &[f32], cost: u64) -> Result<(), SelectError>;
 
     /// Pick the node to expand towards `goal` (the sampled task's goal observation, if any).
@@ -539,5 +541,25 @@ mod tests {
         ));
         s.insert(NodeId(5), &[], 0).unwrap();
         assert_eq!(s.select(None, &mut rng()).unwrap(), NodeId(5));
+    }
+
+    #[test]
+    fn progress_first_costs_prefer_the_more_advanced_eligible_node() {
+        use crate::selection_cost;
+        // Integer order of the packed cost is (shortfall, cost-to-come).
+        assert!(selection_cost(true, 0.5, 10_000) < selection_cost(true, 0.25, 0));
+        assert!(selection_cost(true, 0.5, 32) < selection_cost(true, 0.5, 64));
+        assert_eq!(selection_cost(false, 0.9, 96), 96);
+        assert_eq!(selection_cost(true, 1.0, 7), 7);
+        // Two eligible nodes: the root (nothing done, cost 0) and a node one task further
+        // (half done, cost 500); the goal is within the cutoff of both.
+        for (progress_first, want) in [(false, NodeId::ROOT), (true, NodeId(1))] {
+            let mut sel = TdcCutoff::new(LineDistance { xs: Vec::new() }, 64.0).unwrap();
+            sel.insert(NodeId::ROOT, &[0.0], selection_cost(progress_first, 0.0, 0))
+                .unwrap();
+            sel.insert(NodeId(1), &[1.0], selection_cost(progress_first, 0.5, 500))
+                .unwrap();
+            assert_eq!(sel.select(Some(&[2.0]), &mut rng()).unwrap(), want);
+        }
     }
 }

@@ -35,6 +35,9 @@ pub enum Method {
         model: ModelKind,
         /// Node selector.
         selector: SelectorKind,
+        /// [`PlannerConfig::progress_first`] (name suffix `+progress`).
+        #[serde(default)]
+        progress_first: bool,
     },
     /// CEM in task space with a propagator.
     Cem {
@@ -49,17 +52,23 @@ pub enum Method {
 
 impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
-    /// `:uniform`; default `:tdc<default_cutoff>`), `cem-sim`, `cem-task`, `lmp`, `chain-lmp`.
+    /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
+    /// [`PlannerConfig::progress_first`]), `cem-sim`, `cem-task`, `lmp`, `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform], cem-sim, cem-task, \
-                       lmp, chain-lmp",
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress], cem-sim, \
+                       cem-task, lmp, chain-lmp",
         };
-        let (head, sel) = match s.split_once(':') {
+        let (body, progress_first) = match s.strip_suffix("+progress") {
+            Some(b) if b.starts_with("belt-") => (b, true),
+            Some(_) => return Err(bad()),
+            None => (s, false),
+        };
+        let (head, sel) = match body.split_once(':') {
             Some((h, sel)) => (h, Some(sel)),
-            None => (s, None),
+            None => (body, None),
         };
         let selector = match sel {
             None => SelectorKind::Tdc {
@@ -83,6 +92,7 @@ impl Method {
                     Ok(Self::Belt {
                         model: ModelKind::parse(m).map_err(|_| bad())?,
                         selector,
+                        progress_first,
                     })
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
                     Ok(Self::Cem {
@@ -98,13 +108,18 @@ impl Method {
     /// The canonical name (what [`Method::parse`] reads, selector spelled out for BELT).
     pub fn name(&self) -> String {
         match self {
-            Self::Belt { model, selector } => {
+            Self::Belt {
+                model,
+                selector,
+                progress_first,
+            } => {
                 let sel = match selector {
                     SelectorKind::Tdc { d_cutoff } => format!("tdc{d_cutoff}"),
                     SelectorKind::L2 => "l2".into(),
                     SelectorKind::Uniform => "uniform".into(),
                 };
-                format!("belt-{}:{sel}", model.name())
+                let suffix = if *progress_first { "+progress" } else { "" };
+                format!("belt-{}:{sel}{suffix}", model.name())
             }
             Self::Cem { model } => format!("cem-{}", model.name()),
             Self::Lmp => "lmp".into(),
@@ -242,11 +257,18 @@ pub fn run_one(
     };
     let policy = &models.policy;
     match *method {
-        Method::Belt { model, selector } => {
+        Method::Belt {
+            model,
+            selector,
+            progress_first,
+        } => {
             let settings = PlanSettings {
                 model,
                 selector,
-                planner: cfg.planner.clone(),
+                planner: PlannerConfig {
+                    progress_first,
+                    ..cfg.planner.clone()
+                },
                 seed,
             };
             let plan = plan_chain(&problem, models, &settings)?;

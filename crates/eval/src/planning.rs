@@ -473,6 +473,10 @@ pub struct PlanOutput {
     pub iterations: usize,
     /// Tree nodes.
     pub nodes: usize,
+    /// Tree nodes by the number of chain tasks their path completes (entry k: k tasks done,
+    /// k = 0..=chain length): how far the search got, beyond the best path.
+    #[serde(default)]
+    pub nodes_by_tasks_done: Vec<usize>,
     /// Wall time of the plan (s).
     pub seconds: f64,
 }
@@ -511,6 +515,10 @@ pub fn plan_chain(
     .plan(root, &mut rng)?;
     let end = *result.solution.nodes.last().unwrap_or(&NodeId::ROOT);
     let tasks_done = result.tree[end].progress.next;
+    let mut nodes_by_tasks_done = vec![0; problem.tasks.len() + 1];
+    for node in result.tree.nodes() {
+        nodes_by_tasks_done[node.progress.next.min(problem.tasks.len())] += 1;
+    }
     let solution = result.solution;
     let mut edges = Vec::with_capacity(solution.tasks.len());
     for (k, (task, &steps)) in solution.tasks.iter().zip(&solution.durations).enumerate() {
@@ -532,6 +540,7 @@ pub fn plan_chain(
         tasks_done,
         iterations: result.stats.iterations,
         nodes: result.stats.nodes,
+        nodes_by_tasks_done,
         seconds: result.stats.total.as_secs_f64(),
     })
 }

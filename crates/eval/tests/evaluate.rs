@@ -94,6 +94,7 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-sim:tdc64",
         "belt-task:l2",
         "belt-action:uniform",
+        "belt-task:tdc64+progress",
         "cem-sim",
         "cem-task",
         "lmp",
@@ -111,6 +112,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "cem-sim:l2",
         "lmp:tdc4",
         "belt-sim:tdcx",
+        "cem-task+progress",
+        "belt-task+progress:l2",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
         assert!(e.contains("belt-sim"), "{bad}: {e}");

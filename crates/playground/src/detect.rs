@@ -475,14 +475,19 @@ impl ChainDetector {
 
     /// Judges a whole trajectory (root first) without going through edges.
     pub fn check_whole<S: AsRef<[f64]>>(&self, trajectory: &[S]) -> bool {
+        !trajectory.is_empty() && self.tasks_done_whole(trajectory) >= self.tasks.len()
+    }
+
+    /// How many of the chain's tasks a whole trajectory (root first) completes in order.
+    pub fn tasks_done_whole<S: AsRef<[f64]>>(&self, trajectory: &[S]) -> usize {
         let Some((root, rest)) = trajectory.split_first() else {
-            return false;
+            return 0;
         };
         let mut p = self.begin(0, root.as_ref());
         for s in rest {
             self.step(&mut p, s.as_ref());
         }
-        p.next >= self.tasks.len()
+        p.next
     }
 }
 
