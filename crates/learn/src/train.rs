@@ -87,6 +87,14 @@ pub struct TrainConfig {
     /// instead of the last step's weights. Checkpoints keep the raw weights for resuming and
     /// the average beside the optimiser state. `None`: the last step's weights.
     pub ema: Option<f64>,
+    /// Play-LMP only: start the decoder from this trained Play-GCBC (a policy folder, e.g.
+    /// `models/policy-gcbc`) instead of from the seed: its weights for the state and goal
+    /// inputs, hidden layers and action head are copied, the latent's input weights start at
+    /// zero (so training starts from the GCBC's actions; the latent's weights still get
+    /// gradients), and its state normaliser is used. The GCBC must have the
+    /// same sizes and options and have been trained on the same data. Plan recognition and
+    /// proposal start fresh. `None`: everything from the seed.
+    pub init_decoder: Option<PathBuf>,
     /// Clip the global gradient norm to this (0 = off).
     pub grad_clip: f64,
     /// Fraction of episodes held out for validation.
@@ -138,6 +146,7 @@ impl Default for TrainConfig {
             lr: 1e-3,
             lr_final: None,
             ema: None,
+            init_decoder: None,
             grad_clip: 1.0,
             val_fraction: 0.1,
             val_batches: 8,
@@ -976,6 +985,9 @@ pub fn train_on_data(
             if dims.uses_step_scale() {
                 norm = norm.with_deltas(data, &train_eps);
             }
+            if let Some(init) = &cfg.init_decoder {
+                norm = warm_start_decoder(&model, &dims, &base_cfg.data_hash, init, s)?;
+            }
             let adam = Adam::new(&model.params.vars, cfg.lr)?;
             (
                 model,
@@ -1199,6 +1211,98 @@ pub fn train_on_data(
         samples_per_s: ((step - start_step) * samples_per_step) as f64 / wall_s.max(1e-9),
         policy_dir,
     })
+}
+
+/// Copies a trained Play-GCBC's decoder into a fresh Play-LMP's (see
+/// [`TrainConfig::init_decoder`]) and returns the GCBC's state normaliser.
+fn warm_start_decoder(
+    model: &Model,
+    dims: &ModelDims,
+    data_hash: &str,
+    dir: &Path,
+    s: usize,
+) -> Result<Normalizer> {
+    let bad = |reason: String| {
+        LearnError::Config(format!(
+            "init_decoder `{}`: {reason}; it must be a Play-GCBC folder trained on the same data \
+             with the same sizes and options as this Play-LMP",
+            dir.display()
+        ))
+    };
+    if dims.arch != Arch::Lmp {
+        return Err(LearnError::Config(
+            "init_decoder is for arch = \"lmp\" (it starts a Play-LMP's decoder from a Play-GCBC)"
+                .into(),
+        ));
+    }
+    let old = checkpoint::read_config(dir)?;
+    if old.dims.arch != Arch::Gcbc {
+        return Err(bad(format!("its arch is {:?}", old.dims.arch)));
+    }
+    let gcbc_like = ModelDims {
+        arch: Arch::Gcbc,
+        latent_dim: 0,
+        ..dims.clone()
+    };
+    if old.dims.decoder_input() != gcbc_like.decoder_input()
+        || old.dims.head_dim() != dims.head_dim()
+        || (old.dims.hidden, old.dims.layers) != (dims.hidden, dims.layers)
+        || old.dims.state_dim != s
+    {
+        return Err(bad(format!(
+            "its sizes {:?} differ from this run's {:?}",
+            old.dims, dims
+        )));
+    }
+    if old.data_hash != data_hash {
+        return Err(bad(format!(
+            "it was trained on data {} and this run's data is {data_hash}",
+            old.data_hash
+        )));
+    }
+    let bytes = checkpoint::read_weights_bytes(dir, &old)?;
+    let path = dir.join(WEIGHTS_FILE);
+    let map = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
+        LearnError::CorruptCheckpoint {
+            path: path.clone(),
+            reason: e.to_string(),
+        }
+    })?;
+    let (xg, z) = (2 * s, dims.z_dim());
+    for (name, var) in &model.params.vars {
+        if !name.starts_with("dec.") {
+            continue;
+        }
+        let src = map
+            .get(name)
+            .ok_or_else(|| LearnError::CorruptCheckpoint {
+                path: path.clone(),
+                reason: format!("tensor `{name}` is missing"),
+            })?
+            .to_dtype(DType::F32)?
+            .to_device(var.device())?;
+        let value = if name == "dec.l0.w" {
+            // Columns: [state | goal | latent | optional inputs]; the GCBC has no latent.
+            let cols = src.dim(1)?;
+            let latent = Tensor::zeros((src.dim(0)?, z), DType::F32, var.device())?;
+            let mut parts = vec![src.narrow(1, 0, xg)?, latent];
+            if cols > xg {
+                parts.push(src.narrow(1, xg, cols - xg)?);
+            }
+            Tensor::cat(&parts, 1)?
+        } else {
+            src
+        };
+        if value.dims() != var.dims() {
+            return Err(bad(format!(
+                "tensor `{name}` is {:?}, expected {:?}",
+                value.dims(),
+                var.dims()
+            )));
+        }
+        var.set(&value)?;
+    }
+    Normalizer::from_tensors(&map, s, &path)
 }
 
 fn check_resume(dir: &Path, old: &CheckpointConfig, new: &CheckpointConfig) -> Result<()> {

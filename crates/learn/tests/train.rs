@@ -424,3 +424,52 @@ fn a_weight_average_is_the_written_policy_and_resumes_exactly() {
     let err = train_on_data(&plain, &data, &dir, go()).unwrap_err();
     assert!(matches!(err, LearnError::ResumeMismatch { .. }), "{err}");
 }
+
+#[test]
+fn an_lmp_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy_data(&tmp.path().join("data"));
+    let gcbc = train_on_data(
+        &tiny(Arch::Gcbc, 300),
+        &data,
+        &tmp.path().join("gcbc"),
+        go(),
+    )
+    .unwrap()
+    .policy_dir;
+    let gcbc_val = *csv_val_losses(&tmp.path().join("gcbc")).last().unwrap();
+    // A near-zero learning rate: the first evaluation shows the starting point.
+    let still = |init: Option<&Path>| TrainConfig {
+        lr: 1e-9,
+        init_decoder: init.map(Path::to_path_buf),
+        ..tiny(Arch::Lmp, 20)
+    };
+    let warm_dir = tmp.path().join("warm");
+    train_on_data(&still(Some(&gcbc)), &data, &warm_dir, go()).unwrap();
+    let warm = csv_val_losses(&warm_dir)[0];
+    let fresh_dir = tmp.path().join("fresh");
+    train_on_data(&still(None), &data, &fresh_dir, go()).unwrap();
+    let fresh = csv_val_losses(&fresh_dir)[0];
+    // (The validation windows of the two architectures differ, so the losses are close, not
+    // equal.)
+    eprintln!("warm {warm}, gcbc {gcbc_val}, fresh {fresh}");
+    assert!(
+        (warm - gcbc_val).abs() < 0.25,
+        "warm {warm}, gcbc {gcbc_val}"
+    );
+    assert!(fresh > gcbc_val + 1.0, "fresh {fresh}, gcbc {gcbc_val}");
+
+    // A GCBC of other sizes, or a warm start asked of a GCBC run, is refused by name.
+    let wide = TrainConfig {
+        hidden: 32,
+        ..still(Some(&gcbc))
+    };
+    let e = train_on_data(&wide, &data, &tmp.path().join("wide"), go()).unwrap_err();
+    assert!(e.to_string().contains("init_decoder"), "{e}");
+    let for_gcbc = TrainConfig {
+        init_decoder: Some(gcbc.clone()),
+        ..tiny(Arch::Gcbc, 20)
+    };
+    let e = train_on_data(&for_gcbc, &data, &tmp.path().join("g2"), go()).unwrap_err();
+    assert!(e.to_string().contains("arch = \"lmp\""), "{e}");
+}
