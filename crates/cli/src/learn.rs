@@ -494,9 +494,19 @@ pub struct RolloutsArgs {
     #[arg(long, default_value_t = 1000)]
     count: usize,
     /// Fraction of rollouts whose goal is any play state (as BELT samples its goals) instead of
-    /// one 32-96 steps ahead of the start, in [0, 1].
+    /// one --goal-min..--goal-max steps ahead of the start, in [0, 1].
     #[arg(long, default_value_t = RolloutConfig::default().any_goal_fraction)]
     any_goal_fraction: f64,
+    /// Rollout lengths T in control steps, comma-separated, drawn uniformly (the edge
+    /// durations BELT will plan with; the paper's 32, 64, 96).
+    #[arg(long, default_value = "32,64,96", value_delimiter = ',')]
+    durations: Vec<u32>,
+    /// Fewest play steps between a rollout's start and its goal.
+    #[arg(long, default_value_t = RolloutConfig::default().dt_min)]
+    goal_min: usize,
+    /// Most play steps between a rollout's start and its goal.
+    #[arg(long, default_value_t = RolloutConfig::default().dt_max)]
+    goal_max: usize,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -520,6 +530,9 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
     let cfg = RolloutConfig {
         seed: args.seed,
         any_goal_fraction: args.any_goal_fraction,
+        horizons: args.durations.clone(),
+        dt_min: args.goal_min,
+        dt_max: args.goal_max,
         ..RolloutConfig::default()
     };
     let report = collect_rollouts_with(

@@ -403,6 +403,8 @@ pub fn collect_rollouts_with(
         seed: cfg.seed,
         start_mode: "re-simulated from the play observation via reset_to_pose; fresh symbolic reset as fallback".into(),
         any_goal_fraction: Some(cfg.any_goal_fraction),
+        horizons: Some(cfg.horizons.clone()),
+        goal_ahead: Some([cfg.dt_min, cfg.dt_max]),
         data_hash: String::new(),
     };
     let mut writer = RolloutWriter::create(out_dir, meta, info)?;

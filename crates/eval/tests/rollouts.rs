@@ -115,6 +115,34 @@ fn rollouts_are_deterministic_and_readable() {
         assert_eq!(info.goal.as_slice(), play.state(info.goal_row as usize));
     }
     assert_eq!(data.sidecar.any_goal_fraction, Some(0.0));
+    assert_eq!(data.sidecar.horizons, Some(vec![32, 64, 96]));
+    assert_eq!(data.sidecar.goal_ahead, Some([32, 96]));
+
+    // Other edge durations and goal offsets: used and recorded.
+    let long = dir.path().join("long");
+    collect_rollouts_with(
+        &policy,
+        &play_dir,
+        4,
+        &RolloutConfig {
+            seed: 9,
+            horizons: vec![40, 120],
+            dt_min: 100,
+            dt_max: 150,
+            ..RolloutConfig::default()
+        },
+        &long,
+        |_, _| {},
+    )
+    .unwrap();
+    let data = RolloutData::load(&long).unwrap();
+    assert_eq!(data.sidecar.horizons, Some(vec![40, 120]));
+    assert_eq!(data.sidecar.goal_ahead, Some([100, 150]));
+    for info in &data.infos {
+        assert!([40, 120].contains(&info.horizon), "{info:?}");
+        let dt = (info.goal_row - info.play_row) as usize;
+        assert!((1..=150).contains(&dt), "{info:?}");
+    }
 
     // Goals from anywhere in the stream (as BELT samples them): recorded, and not only ahead.
     let (_, anywhere) = run(2, "anywhere", 1.0);

@@ -55,6 +55,8 @@ fn write_data(dir: &Path) {
         seed: 0,
         start_mode: "bench".into(),
         any_goal_fraction: None,
+        horizons: None,
+        goal_ahead: None,
         data_hash: String::new(),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(0);

@@ -641,6 +641,14 @@ pub struct RolloutSidecar {
     /// (`None`: written before the option existed, when every goal was ahead).
     #[serde(default)]
     pub any_goal_fraction: Option<f64>,
+    /// Rollout lengths T drawn from (`None`: written before this was recorded, when they were
+    /// 32, 64, 96).
+    #[serde(default)]
+    pub horizons: Option<Vec<u32>>,
+    /// Goal offsets in the play stream, `[min, max]` steps ahead of the start (`None`: written
+    /// before this was recorded, when they were 32-96).
+    #[serde(default)]
+    pub goal_ahead: Option<[usize; 2]>,
     /// FNV-1a hash of `rollouts.parquet`.
     pub data_hash: String,
 }

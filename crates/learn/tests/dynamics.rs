@@ -52,6 +52,8 @@ fn toy_rollouts(dir: &Path, n: usize, seed: u64) {
         seed,
         start_mode: "toy".into(),
         any_goal_fraction: None,
+        horizons: None,
+        goal_ahead: None,
         data_hash: String::new(),
     };
     let mut w = RolloutWriter::create(dir, synthetic::meta(seed), info).unwrap();
