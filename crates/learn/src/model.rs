@@ -370,6 +370,14 @@ pub(crate) struct Batch {
 }
 
 /// Loss parts of one batch.
+/// How the KL enters the LMP loss (see [`Model::loss`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KlTerm {
+    pub(crate) beta: f64,
+    pub(crate) balance: Option<f64>,
+    pub(crate) free_nats: f64,
+}
+
 pub(crate) struct Loss {
     pub(crate) total: Tensor,
     pub(crate) nll: Tensor,
@@ -433,9 +441,16 @@ impl Model {
         self.prior.as_ref().map(|m| m.forward(input)).transpose()
     }
 
-    /// Action NLL + `beta` KL(q ‖ p); with `kl_balance = Some(a)` the KL's gradient reaches
-    /// the prior with weight `a` and the recogniser with `1 - a` (its value is the same).
-    pub(crate) fn loss(&self, b: &Batch, beta: f64, kl_balance: Option<f64>) -> Result<Loss> {
+    /// Action NLL + `kl.beta` KL(q ‖ p); with `kl.balance = Some(a)` the KL's gradient reaches
+    /// the prior with weight `a` and the recogniser with `1 - a` (its value is the same); with
+    /// `kl.free_nats > 0` the batch's mean KL below that many nats is not penalised (the term
+    /// is `max(KL, free_nats)`, whose gradient is zero below the threshold).
+    pub(crate) fn loss(&self, b: &Batch, kl: KlTerm) -> Result<Loss> {
+        let KlTerm {
+            beta,
+            balance: kl_balance,
+            free_nats,
+        } = kl;
         let z = self.dims.z_dim();
         let (dec_in, kl, kl_train) = match (&self.encoder, &self.prior) {
             (Some(enc), Some(prior)) => {
@@ -456,6 +471,7 @@ impl Model {
                     }
                     Some(a) => balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, a)?,
                 };
+                let kl_train = free_nats_floor(&kl, kl_train, free_nats)?;
                 let zr = zs.contiguous()?.index_select(win, 0)?;
                 (vec![b.x.clone(), b.g.clone(), zr], Some(kl), Some(kl_train))
             }
@@ -537,6 +553,16 @@ fn balanced_kl(
     let to_q = gaussian_kl(mu_q, lv_q, &mu_p.detach(), &lv_p.detach())?;
     let train = (to_p.affine(a, 0.0)? + to_q.affine(1.0 - a, 0.0)?)?;
     Ok((to_p.detach(), train))
+}
+
+/// `max(kl, free_nats)` as a training term: `kl_train` (whose value is `kl`'s) above the
+/// threshold, the constant `free_nats` (no gradient) below it.
+fn free_nats_floor(kl: &Tensor, kl_train: Tensor, free_nats: f64) -> Result<Tensor> {
+    if free_nats > 0.0 && f64::from(kl.to_scalar::<f32>()?) < free_nats {
+        Ok(kl_train.detach().affine(0.0, free_nats)?)
+    } else {
+        Ok(kl_train)
+    }
 }
 
 fn softplus(x: &Tensor) -> Result<Tensor> {
@@ -659,6 +685,44 @@ mod tests {
             for (p, b) in gp[k].iter().zip(&gb[k]) {
                 assert!((w * p - b).abs() < 1e-6, "var {k}: {b} vs {w} x {p}");
             }
+        }
+    }
+
+    /// Free nats: below the threshold the term is the threshold and moves nothing; above it,
+    /// the KL itself with its gradient.
+    #[test]
+    fn free_nats_floor_the_kl_and_stop_its_gradient_below() {
+        let dev = Device::Cpu;
+        let mu_q = candle_core::Var::from_tensor(
+            &Tensor::from_vec(vec![0.5f32, -0.25, 1.0], (1, 3), &dev).unwrap(),
+        )
+        .unwrap();
+        let zeros = Tensor::zeros((1, 3), DType::F32, &dev).unwrap();
+        let kl = gaussian_kl(&mu_q, &zeros, &zeros, &zeros).unwrap();
+        let v = f64::from(kl.to_scalar::<f32>().unwrap());
+        assert!((v - 0.5 * (0.25 + 0.0625 + 1.0)).abs() < 1e-6, "{v}");
+        let grad_norm = |t: &Tensor| {
+            let g = t.backward().unwrap();
+            g.get(&mu_q)
+                .map(|g| {
+                    g.sqr()
+                        .unwrap()
+                        .sum_all()
+                        .unwrap()
+                        .to_scalar::<f32>()
+                        .unwrap()
+                })
+                .unwrap_or(0.0)
+        };
+        for (free, value, moves) in [
+            (0.0, v, true),
+            (v / 2.0, v, true),
+            (2.0 * v, 2.0 * v, false),
+        ] {
+            let t = free_nats_floor(&kl, kl.clone(), free).unwrap();
+            let got = f64::from(t.to_scalar::<f32>().unwrap());
+            assert!((got - value).abs() < 1e-6, "free {free}: {got} vs {value}");
+            assert_eq!(grad_norm(&t) > 1e-6, moves, "free {free}");
         }
     }
 

@@ -23,7 +23,7 @@ use crate::checkpoint::{
 };
 use crate::data::PlayData;
 use crate::error::{LearnError, Result, io_err};
-use crate::model::{Arch, Batch, Model, ModelDims, Source};
+use crate::model::{Arch, Batch, KlTerm, Model, ModelDims, Source};
 use crate::relabel::{Window, WindowSampler, split_episodes};
 
 /// Training configuration (serde, TOML/JSON friendly; every field has a default).
@@ -67,6 +67,12 @@ pub struct TrainConfig {
     /// pulled towards the plan recogniser with weight `a` and the recogniser towards the
     /// proposal with `1 - a`, `0 < a < 1`. `None`: the plain KL, which moves both at once.
     pub kl_balance: Option<f64>,
+    /// Free nats (LMP; Kingma et al. 2016, the batch-level form of Dreamer): the KL term is
+    /// `beta * max(KL, free_nats)` on the batch's mean KL, so plan recognition may carry up to
+    /// this many nats about the window without penalty, which keeps a decoder that could act
+    /// without the latent (e.g. one started from a GCBC, `init_decoder`) from collapsing it.
+    /// 0 (the default): the plain KL.
+    pub free_nats: f64,
     /// Shortest relabeled window.
     pub window_min: usize,
     /// Longest relabeled window.
@@ -138,6 +144,7 @@ impl Default for TrainConfig {
             enc_convs: 2,
             beta: 0.01,
             kl_balance: None,
+            free_nats: 0.0,
             window_min: 32,
             window_max: 64,
             batch: 64,
@@ -162,6 +169,14 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    fn kl_term(&self) -> KlTerm {
+        KlTerm {
+            beta: self.beta,
+            balance: self.kl_balance,
+            free_nats: self.free_nats,
+        }
+    }
+
     /// The network sizes this configuration gives for data whose state fields are called
     /// `names`; an offset naming a field the layout lacks is an error.
     pub fn dims(&self, names: &[String], action_dim: usize) -> Result<ModelDims> {
@@ -252,6 +267,12 @@ impl TrainConfig {
             && !(a > 0.0 && a < 1.0)
         {
             return bad(format!("kl_balance must be in (0, 1), got {a}"));
+        }
+        if !(self.free_nats >= 0.0 && self.free_nats.is_finite()) {
+            return bad(format!(
+                "free_nats must be a finite number of nats >= 0, got {}",
+                self.free_nats
+            ));
         }
         if !(0.0..1.0).contains(&self.val_fraction) {
             return bad(format!(
@@ -1086,7 +1107,7 @@ pub fn train_on_data(
         let mut rng = step_rng(cfg.seed, step);
         let windows = train_sampler.sample_batch(cfg.batch, &mut rng);
         let batch = batcher.build(&windows, &mut rng)?;
-        let loss = model.loss(&batch, cfg.beta, cfg.kl_balance)?;
+        let loss = model.loss(&batch, cfg.kl_term())?;
         let mut value = loss.total.to_scalar::<f32>()?;
         if cfg.debug_nan_at_step == Some(step + 1) {
             value = f32::NAN;
@@ -1119,12 +1140,7 @@ pub fn train_on_data(
             if !val_batches.is_empty() {
                 let mut tot = 0f64;
                 for vb in &val_batches {
-                    tot += f64::from(
-                        model
-                            .loss(vb, cfg.beta, cfg.kl_balance)?
-                            .total
-                            .to_scalar::<f32>()?,
-                    );
+                    tot += f64::from(model.loss(vb, cfg.kl_term())?.total.to_scalar::<f32>()?);
                 }
                 last_val = Some((tot / val_batches.len() as f64) as f32);
                 val_now = last_val;
@@ -1426,6 +1442,23 @@ mod tests {
         }
         let cfg = TrainConfig {
             kl_balance: Some(0.8),
+            ..TrainConfig::default()
+        };
+        assert!(cfg.validate().is_ok());
+    }
+
+    #[test]
+    fn free_nats_must_be_a_finite_number_at_least_zero() {
+        for f in [-0.5, f64::INFINITY, f64::NAN] {
+            let cfg = TrainConfig {
+                free_nats: f,
+                ..TrainConfig::default()
+            };
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("free_nats must be"), "{f}: {e}");
+        }
+        let cfg = TrainConfig {
+            free_nats: 3.0,
             ..TrainConfig::default()
         };
         assert!(cfg.validate().is_ok());
