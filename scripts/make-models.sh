@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Regenerate every default model from fixed seeds (~3 h on 2 cores; Play-LMP ~2 h of them, GCBC ~45 min):
+# Regenerate every default model from fixed seeds (~2 h on 2 cores; GCBC ~45 min, Play-LMP ~32 min):
 #   play data (900 simulated minutes)                          -> out/play  (not committed)
 #   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
 #   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
 #   play + every round's corrections (DAgger-style aggregation, docs/policy.md); the last
 #   round's GCBC trained on to GCBC_STEPS steps                -> models/policy-gcbc
-#   Play-LMP on the same pooled data                           -> models/policy
+#   Play-LMP on the same pooled data, its decoder started from that GCBC -> models/policy
 #   D_pi: 20,000 rollouts of the GCBC (BELT's default policy)  -> out/rollouts
 #   temporal distance classifier (play + D_pi)                 -> models/tdc
 #   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
@@ -52,6 +52,13 @@ if [ ! -d out/train-gcbc ]; then
   mv out/train-gcbc.partial out/train-gcbc
 fi
 "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --steps "$GCBC_STEPS" --data "$data" --out out/train-gcbc --seed 0
+install_model() { # run-folder model-subfolder destination
+  rm -rf "$3"
+  cp -r "$1/$2" "$3"
+  cp "$1/losses.csv" "$3/losses.csv"
+}
+# The Play-LMP's decoder starts from the shipped GCBC (models/train-lmp.toml `init_decoder`).
+install_model out/train-gcbc policy models/policy-gcbc
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
 # D_pi from the policy BELT plans with by default, the GCBC (goals are its tasks).
 if [ ! -f out/rollouts/rollouts.json ]; then
@@ -61,13 +68,7 @@ fi
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0
 "$BELT" train action-model --config models/train-action-model.toml --data out/play,out/rollouts --out out/train-action-model --seed 0
 "$BELT" goals --data out/rollouts --count 2500 --seed 0 --out models/goals.json
-install_model() { # run-folder model-subfolder destination
-  rm -rf "$3"
-  cp -r "$1/$2" "$3"
-  cp "$1/losses.csv" "$3/losses.csv"
-}
 install_model out/train-lmp policy models/policy
-install_model out/train-gcbc policy models/policy-gcbc
 install_model out/train-tdc tdc models/tdc
 install_model out/train-task-model task-model models/task-model
 install_model out/train-action-model action-model models/action-model
