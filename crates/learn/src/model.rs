@@ -441,16 +441,16 @@ impl Model {
         self.prior.as_ref().map(|m| m.forward(input)).transpose()
     }
 
-    /// Action NLL + `kl.beta` KL(q ‖ p); with `kl.balance = Some(a)` the KL's gradient reaches
-    /// the prior with weight `a` and the recogniser with `1 - a` (its value is the same); with
-    /// `kl.free_nats > 0` the batch's mean KL below that many nats is not penalised (the term
-    /// is `max(KL, free_nats)`, whose gradient is zero below the threshold).
-    pub(crate) fn loss(&self, b: &Batch, kl: KlTerm) -> Result<Loss> {
+    /// Action NLL + `term.beta` KL(q ‖ p); with `term.balance = Some(a)` the KL's gradient
+    /// reaches the prior with weight `a` and the recogniser with `1 - a` (its value is the
+    /// same); with `term.free_nats > 0` the batch's mean KL below that many nats is not
+    /// penalised (the term is `max(KL, free_nats)`, whose gradient is zero below it).
+    pub(crate) fn loss(&self, b: &Batch, term: KlTerm) -> Result<Loss> {
         let KlTerm {
             beta,
-            balance: kl_balance,
+            balance,
             free_nats,
-        } = kl;
+        } = term;
         let z = self.dims.z_dim();
         let (dec_in, kl, kl_train) = match (&self.encoder, &self.prior) {
             (Some(enc), Some(prior)) => {
@@ -464,7 +464,7 @@ impl Model {
                 let (mu_q, lv_q) = split_gaussian(&q, z)?;
                 let (mu_p, lv_p) = split_gaussian(&p, z)?;
                 let zs = (&mu_q + (lv_q.affine(0.5, 0.0)?.exp()? * eps)?)?;
-                let (kl, kl_train) = match kl_balance {
+                let (kl, kl_train) = match balance {
                     None => {
                         let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
                         (kl.clone(), kl)
