@@ -141,7 +141,7 @@ fn rollouts_are_deterministic_and_readable() {
     for info in &data.infos {
         assert!([40, 120].contains(&info.horizon), "{info:?}");
         let dt = (info.goal_row - info.play_row) as usize;
-        assert!((1..=150).contains(&dt), "{info:?}");
+        assert!((100..=150).contains(&dt), "{info:?}");
     }
 
     // Goals from anywhere in the stream (as BELT samples them): recorded, and not only ahead.
