@@ -146,6 +146,11 @@ pub struct PlanArgs {
     /// docs/results.md measures both).
     #[arg(long)]
     progress_first: bool,
+    /// Draw up to this many goals per iteration while the selector finds no node fit to
+    /// expand towards the drawn one (the TDC selector: none within the cutoff); the last
+    /// draw takes the nearest node. 1 (the default) expands towards every goal drawn.
+    #[arg(long, default_value_t = 1)]
+    goal_draws: u32,
     #[command(flatten)]
     planner: PlannerArgs,
     #[command(flatten)]
@@ -202,6 +207,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         selector,
         planner: PlannerConfig {
             progress_first: args.progress_first,
+            goal_draws: args.goal_draws,
             ..args.planner.config()
         },
         seed: args.seed,
@@ -219,7 +225,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         "chain": problem.name(), "start": problem.start.to_string(), "solved": out.solved,
         "tasks_done": out.tasks_done, "edges": out.edges.len(), "cost": out.cost,
         "nodes": out.nodes, "nodes_by_tasks_done": out.nodes_by_tasks_done,
-        "seconds": out.seconds,
+        "goal_redraws": out.goal_redraws, "seconds": out.seconds,
     });
     if args.json {
         println!("{summary}");

@@ -17,6 +17,9 @@ pub enum ConfigError {
     /// An edge duration of zero steps.
     #[error("edge duration 0 is not allowed; durations are positive numbers of control steps")]
     ZeroDuration,
+    /// `goal_draws` of zero: every iteration draws at least one goal.
+    #[error("goal_draws = 0 is not allowed; give 1 (expand towards every drawn goal) or more")]
+    ZeroGoalDraws,
     /// Neither an iteration count nor a time budget bounds the search.
     #[error(
         "the search is unbounded: samples is 0 and no time budget is set; give samples > 0 or a time budget"

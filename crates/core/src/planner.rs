@@ -31,6 +31,14 @@ pub struct PlannerConfig {
     /// that have done it look like their cheaper parents and are almost never expanded;
     /// this makes the search go on from them. Selectors that ignore cost are unaffected.
     pub progress_first: bool,
+    /// Goals drawn per iteration at most: while the selector finds no node fit to expand
+    /// towards the drawn goal ([`Selector::select_eligible`]: for [`crate::TdcCutoff`], no
+    /// node within the cutoff), the task is drawn again, up to this many times; the last
+    /// draw takes the selector's fallback choice. 1 (the default) expands towards every
+    /// drawn goal. The paper does not say what happens when no node is within the cutoff;
+    /// a goal far from every node asks the model for an edge it was never trained on
+    /// (docs/results.md measures both).
+    pub goal_draws: u32,
 }
 
 /// The cost a node is offered to the selector with: its cost-to-come, or with
@@ -54,6 +62,7 @@ impl Default for PlannerConfig {
             stop_at_first_solution: false,
             expand_solutions: false,
             progress_first: false,
+            goal_draws: 1,
         }
     }
 }
@@ -66,6 +75,9 @@ impl PlannerConfig {
         }
         if self.durations.contains(&0) {
             return Err(ConfigError::ZeroDuration);
+        }
+        if self.goal_draws == 0 {
+            return Err(ConfigError::ZeroGoalDraws);
         }
         match self.time_budget {
             Some(t) if t.is_zero() => return Err(ConfigError::ZeroTimeBudget),
@@ -124,6 +136,9 @@ pub struct PlanStats {
     pub solutions: usize,
     /// Iteration at which the first solution was found.
     pub first_solution_iteration: Option<usize>,
+    /// Goals drawn again because no node was fit to expand towards the one before
+    /// ([`PlannerConfig::goal_draws`]).
+    pub goal_redraws: usize,
     /// Time per phase.
     pub phases: PhaseTimes,
     /// Total wall time of the plan.
@@ -267,6 +282,7 @@ where
         let deadline = self.config.time_budget.map(|b| t_plan + b);
         let mut stop = StopReason::Samples;
         let mut iteration = 0usize;
+        let mut goal_redraws = 0usize;
 
         loop {
             if self.config.samples > 0 && iteration >= self.config.samples {
@@ -281,15 +297,31 @@ where
                 break;
             }
 
-            let t0 = Instant::now();
-            let task = self.sampler.sample(rng);
-            let steps = self.config.durations[rng.random_range(0..self.config.durations.len())];
-            let t1 = Instant::now();
-            let parent = self
-                .selector
-                .select(self.sampler.goal(&task), rng)
+            let (mut t1, mut t2) = (Duration::ZERO, Duration::ZERO);
+            let mut draw = 1;
+            let (task, steps, parent) = loop {
+                let t0 = Instant::now();
+                let task = self.sampler.sample(rng);
+                let steps = self.config.durations[rng.random_range(0..self.config.durations.len())];
+                let ts = Instant::now();
+                let goal = self.sampler.goal(&task);
+                let parent = if draw < self.config.goal_draws {
+                    self.selector.select_eligible(goal, rng)
+                } else {
+                    self.selector.select(goal, rng).map(Some)
+                }
                 .map_err(|source| PlanError::Select { iteration, source })?;
-            let t2 = Instant::now();
+                t1 += ts - t0;
+                t2 += ts.elapsed();
+                match parent {
+                    Some(parent) => break (task, steps, parent),
+                    None => {
+                        goal_redraws += 1;
+                        draw += 1;
+                    }
+                }
+            };
+            let t2_end = Instant::now();
             let parent_node = &tree[parent];
             let edge: Edge<S> = self
                 .propagator
@@ -359,9 +391,9 @@ where
             }
             let t5 = Instant::now();
 
-            phases.sample += t1 - t0;
-            phases.select += t2 - t1;
-            phases.propagate += t3 - t2;
+            phases.sample += t1;
+            phases.select += t2;
+            phases.propagate += t3 - t2_end;
             phases.detect += t4 - t3;
             phases.insert += t5 - t4;
             iteration += 1;
@@ -377,6 +409,7 @@ where
             nodes: tree.len(),
             solutions,
             first_solution_iteration,
+            goal_redraws,
             phases,
             total: t_plan.elapsed(),
         };

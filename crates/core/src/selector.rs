@@ -30,6 +30,17 @@ pub trait Selector {
 
     /// Pick the node to expand towards `goal` (the sampled task's goal observation, if any).
     fn select(&mut self, goal: Option<&[f32]>, rng: &mut PlanRng) -> Result<NodeId, SelectError>;
+
+    /// Like [`Selector::select`], but `None` where the selector's own criterion finds no node
+    /// fit to expand towards `goal` (a [`TdcCutoff`] with no node within its cutoff), instead
+    /// of a fallback choice. Selectors without such a criterion always pick (the default).
+    fn select_eligible(
+        &mut self,
+        goal: Option<&[f32]>,
+        rng: &mut PlanRng,
+    ) -> Result<Option<NodeId>, SelectError> {
+        self.select(goal, rng).map(Some)
+    }
 }
 
 impl<T: Selector + ?Sized> Selector for Box<T> {
@@ -44,6 +55,13 @@ impl<T: Selector + ?Sized> Selector for Box<T> {
     }
     fn select(&mut self, goal: Option<&[f32]>, rng: &mut PlanRng) -> Result<NodeId, SelectError> {
         (**self).select(goal, rng)
+    }
+    fn select_eligible(
+        &mut self,
+        goal: Option<&[f32]>,
+        rng: &mut PlanRng,
+    ) -> Result<Option<NodeId>, SelectError> {
+        (**self).select_eligible(goal, rng)
     }
 }
 
@@ -138,33 +156,11 @@ impl<T: TemporalDistance> TdcCutoff<T> {
     pub fn model(&self) -> &T {
         &self.model
     }
-}
 
-impl<T: TemporalDistance> Selector for TdcCutoff<T> {
-    fn name(&self) -> &'static str {
-        "tdc"
-    }
-
-    fn clear(&mut self) {
-        self.model.clear();
-        self.ids.clear();
-        self.costs.clear();
-        self.by_cost.clear();
-    }
-
-    fn insert(&mut self, id: NodeId, observation: &[f32], cost: u64) -> Result<(), SelectError> {
-        let index = u32::try_from(self.ids.len())
-            .map_err(|_| SelectError::Model("more than u32::MAX nodes".into()))?;
-        self.model.insert(observation).map_err(SelectError::Model)?;
-        let costs = &self.costs;
-        let at = self.by_cost.partition_point(|&j| costs[j as usize] <= cost);
-        self.by_cost.insert(at, index);
-        self.ids.push(id);
-        self.costs.push(cost);
-        Ok(())
-    }
-
-    fn select(&mut self, goal: Option<&[f32]>, rng: &mut PlanRng) -> Result<NodeId, SelectError> {
+    /// The insertion index of the cheapest eligible node (ties: lower expected Δt, then the
+    /// older node), or `None` when no node is eligible (then every node was visited and its
+    /// expected Δt recorded for [`Self::fallback`]).
+    fn best_eligible(&mut self, goal: Option<&[f32]>) -> Result<Option<usize>, SelectError> {
         let goal = goal.ok_or(SelectError::GoalRequired("tdc"))?;
         let n = self.ids.len();
         if n == 0 {
@@ -202,35 +198,73 @@ impl<T: TemporalDistance> Selector for TdcCutoff<T> {
                 true
             })
             .map_err(SelectError::Model)?;
-        // Fallback, when no node is eligible (then every node was visited): lowest expected
-        // Δt, ties broken uniformly at random (reservoir sampling): a goal that every node is
-        // equally far from, typically unreachable from all, says nothing about where to grow,
-        // and a fixed tie-break would re-expand the root every time.
+        Ok(eligible.map(|e| e.2))
+    }
+
+    /// When no node is eligible: the lowest expected Δt, ties broken uniformly at random
+    /// (reservoir sampling): a goal that every node is equally far from, typically
+    /// unreachable from all, says nothing about where to grow, and a fixed tie-break would
+    /// re-expand the root every time.
+    fn fallback(&self, rng: &mut PlanRng) -> Result<usize, SelectError> {
         let mut fallback: Option<(f32, usize)> = None;
-        if eligible.is_none() {
-            let mut ties = 0u32;
-            for (i, &expected) in expected_of.iter().enumerate() {
-                match fallback {
-                    Some((best, _)) if expected > best => {}
-                    Some((best, _)) if expected == best => {
-                        ties += 1;
-                        if rng.random_range(0..ties) == 0 {
-                            fallback = Some((expected, i));
-                        }
-                    }
-                    _ => {
+        let mut ties = 0u32;
+        for (i, &expected) in self.expected.iter().enumerate().take(self.ids.len()) {
+            match fallback {
+                Some((best, _)) if expected > best => {}
+                Some((best, _)) if expected == best => {
+                    ties += 1;
+                    if rng.random_range(0..ties) == 0 {
                         fallback = Some((expected, i));
-                        ties = 1;
                     }
+                }
+                _ => {
+                    fallback = Some((expected, i));
+                    ties = 1;
                 }
             }
         }
-        let index = match (eligible, fallback) {
-            (Some(e), _) => e.2,
-            (None, Some(f)) => f.1,
-            (None, None) => return Err(SelectError::Empty),
+        fallback.map(|f| f.1).ok_or(SelectError::Empty)
+    }
+}
+
+impl<T: TemporalDistance> Selector for TdcCutoff<T> {
+    fn name(&self) -> &'static str {
+        "tdc"
+    }
+
+    fn clear(&mut self) {
+        self.model.clear();
+        self.ids.clear();
+        self.costs.clear();
+        self.by_cost.clear();
+    }
+
+    fn insert(&mut self, id: NodeId, observation: &[f32], cost: u64) -> Result<(), SelectError> {
+        let index = u32::try_from(self.ids.len())
+            .map_err(|_| SelectError::Model("more than u32::MAX nodes".into()))?;
+        self.model.insert(observation).map_err(SelectError::Model)?;
+        let costs = &self.costs;
+        let at = self.by_cost.partition_point(|&j| costs[j as usize] <= cost);
+        self.by_cost.insert(at, index);
+        self.ids.push(id);
+        self.costs.push(cost);
+        Ok(())
+    }
+
+    fn select(&mut self, goal: Option<&[f32]>, rng: &mut PlanRng) -> Result<NodeId, SelectError> {
+        let index = match self.best_eligible(goal)? {
+            Some(i) => i,
+            None => self.fallback(rng)?,
         };
         Ok(self.ids[index])
+    }
+
+    fn select_eligible(
+        &mut self,
+        goal: Option<&[f32]>,
+        _rng: &mut PlanRng,
+    ) -> Result<Option<NodeId>, SelectError> {
+        Ok(self.best_eligible(goal)?.map(|i| self.ids[i]))
     }
 }
 
@@ -492,6 +526,25 @@ mod tests {
         s.insert(NodeId(1), &[0.0], 0).unwrap();
         s.insert(NodeId(2), &[50.0], 900).unwrap();
         assert_eq!(s.select(Some(&[100.0]), &mut rng()).unwrap(), NodeId(2));
+    }
+
+    #[test]
+    fn tdc_select_eligible_declines_where_no_node_is_within_the_cutoff() {
+        let mut s = TdcCutoff::new(LineDistance { xs: vec![] }, 8.0).unwrap();
+        s.insert(NodeId(1), &[0.0], 0).unwrap();
+        s.insert(NodeId(2), &[50.0], 900).unwrap();
+        assert_eq!(s.select_eligible(Some(&[100.0]), &mut rng()).unwrap(), None);
+        assert_eq!(
+            s.select_eligible(Some(&[47.0]), &mut rng()).unwrap(),
+            Some(NodeId(2))
+        );
+        // Selectors without a criterion always pick.
+        let mut u = Uniform::new();
+        u.insert(NodeId(1), &[0.0], 0).unwrap();
+        assert_eq!(
+            u.select_eligible(Some(&[100.0]), &mut rng()).unwrap(),
+            Some(NodeId(1))
+        );
     }
 
     #[test]

@@ -337,3 +337,111 @@ fn task_model_edges_store_only_their_end() {
     );
     let _: Option<&MazeTask> = r.tree.nodes()[1].task.as_ref();
 }
+
+/// Goals on a line: the task is a goal position, the edge moves towards it one unit per
+/// step, and the temporal distance is exact (|goal - x| steps).
+#[derive(Clone)]
+struct GoalOnLine;
+impl TaskSampler for GoalOnLine {
+    type Task = [f32; 1];
+    fn sample(&mut self, rng: &mut PlanRng) -> [f32; 1] {
+        use rand::Rng;
+        [rng.random_range(-200.0..200.0f32).round()]
+    }
+    fn goal<'a>(&self, task: &'a [f32; 1]) -> Option<&'a [f32]> {
+        Some(task)
+    }
+}
+struct TowardsGoal;
+impl Propagator<[f32; 1], [f32; 1]> for TowardsGoal {
+    fn propagate(
+        &mut self,
+        from: &[f32; 1],
+        goal: &[f32; 1],
+        steps: u32,
+        _: &mut PlanRng,
+    ) -> Result<Edge<[f32; 1]>, BoxError> {
+        let d = (goal[0] - from[0]).clamp(-(steps as f32), steps as f32);
+        Ok(Edge::end_only([from[0] + d]))
+    }
+}
+#[derive(Default)]
+struct ExactLine(Vec<f32>);
+impl TemporalDistance for ExactLine {
+    fn clear(&mut self) {
+        self.0.clear();
+    }
+    fn insert(&mut self, o: &[f32]) -> Result<(), BoxError> {
+        self.0.push(o[0]);
+        Ok(())
+    }
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
+        for (x, o) in self.0.iter().zip(out.iter_mut()) {
+            *o = [0.0; NUM_BINS];
+            o[TemporalBins::bin_of(f64::from((goal[0] - x).abs()))] = 1.0;
+        }
+        Ok(())
+    }
+}
+
+/// With `goal_draws`, a goal no node is within the cutoff of is drawn again: every edge but
+/// those of the (rare) last-draw fallbacks heads for a goal within the cutoff of its parent,
+/// where with one draw most edges head for a far goal.
+#[test]
+fn goal_draws_redraw_goals_no_node_is_within_the_cutoff_of() {
+    let far_edges = |draws: u32| {
+        let cfg = PlannerConfig {
+            samples: 300,
+            durations: vec![4],
+            goal_draws: draws,
+            ..PlannerConfig::default()
+        };
+        let selector = TdcCutoff::new(ExactLine::default(), 8.0).unwrap();
+        let mut planner = Belt::new(cfg, GoalOnLine, TowardsGoal, selector, Reach(150.0)).unwrap();
+        let r = planner.plan([0.0], &mut PlanRng::seed_from_u64(3)).unwrap();
+        let far = r
+            .tree
+            .nodes()
+            .iter()
+            .filter_map(|n| {
+                let parent = &r.tree[n.parent?];
+                let goal = n.task.as_ref()?;
+                Some((goal[0] - parent.state[0]).abs() >= 8.0)
+            })
+            .filter(|&far| far)
+            .count();
+        (far, r.stats.goal_redraws)
+    };
+    let (far_1, redraws_1) = far_edges(1);
+    let (far_64, redraws_64) = far_edges(64);
+    assert_eq!(redraws_1, 0);
+    assert!(
+        far_1 > 150,
+        "one draw: {far_1} of 300 edges head for far goals"
+    );
+    assert!(redraws_64 > 300, "{redraws_64} redraws");
+    assert!(
+        far_64 < far_1 / 4,
+        "64 draws: {far_64} far edges, one draw: {far_1}"
+    );
+}
+
+#[test]
+fn zero_goal_draws_is_a_typed_error() {
+    let cfg = PlannerConfig {
+        goal_draws: 0,
+        ..PlannerConfig::default()
+    };
+    assert_eq!(
+        Belt::new(cfg, LineSampler, LineProp, Uniform::new(), Reach(1.0)).err(),
+        Some(ConfigError::ZeroGoalDraws)
+    );
+    assert!(
+        ConfigError::ZeroGoalDraws
+            .to_string()
+            .contains("goal_draws")
+    );
+}

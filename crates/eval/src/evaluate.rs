@@ -38,6 +38,9 @@ pub enum Method {
         /// [`PlannerConfig::progress_first`] (name suffix `+progress`).
         #[serde(default)]
         progress_first: bool,
+        /// [`PlannerConfig::goal_draws`] (name suffix `+draws<n>` when above 1).
+        #[serde(default = "one")]
+        goal_draws: u32,
     },
     /// CEM in task space with a propagator.
     Cem {
@@ -50,22 +53,37 @@ pub enum Method {
     ChainLmp,
 }
 
+fn one() -> u32 {
+    1
+}
+
 impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
     /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
-    /// [`PlannerConfig::progress_first`]), `cem-sim`, `cem-task`, `lmp`, `chain-lmp`.
+    /// [`PlannerConfig::progress_first`], and `+draws<n>`, its [`PlannerConfig::goal_draws`]),
+    /// `cem-sim`, `cem-task`, `lmp`, `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress], cem-sim, \
-                       cem-task, lmp, chain-lmp",
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>], \
+                       cem-sim, cem-task, lmp, chain-lmp",
         };
-        let (body, progress_first) = match s.strip_suffix("+progress") {
-            Some(b) if b.starts_with("belt-") => (b, true),
-            Some(_) => return Err(bad()),
-            None => (s, false),
-        };
+        let mut parts = s.split('+');
+        let body = parts.next().unwrap_or_default();
+        let (mut progress_first, mut goal_draws) = (false, 1u32);
+        for suffix in parts {
+            if !body.starts_with("belt-") {
+                return Err(bad());
+            }
+            match suffix {
+                "progress" if !progress_first => progress_first = true,
+                _ => match suffix.strip_prefix("draws").and_then(|n| n.parse().ok()) {
+                    Some(n) if n >= 1 && goal_draws == 1 => goal_draws = n,
+                    _ => return Err(bad()),
+                },
+            }
+        }
         let (head, sel) = match body.split_once(':') {
             Some((h, sel)) => (h, Some(sel)),
             None => (body, None),
@@ -93,6 +111,7 @@ impl Method {
                         model: ModelKind::parse(m).map_err(|_| bad())?,
                         selector,
                         progress_first,
+                        goal_draws,
                     })
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
                     Ok(Self::Cem {
@@ -112,14 +131,20 @@ impl Method {
                 model,
                 selector,
                 progress_first,
+                goal_draws,
             } => {
                 let sel = match selector {
                     SelectorKind::Tdc { d_cutoff } => format!("tdc{d_cutoff}"),
                     SelectorKind::L2 => "l2".into(),
                     SelectorKind::Uniform => "uniform".into(),
                 };
-                let suffix = if *progress_first { "+progress" } else { "" };
-                format!("belt-{}:{sel}{suffix}", model.name())
+                let progress = if *progress_first { "+progress" } else { "" };
+                let draws = if *goal_draws > 1 {
+                    format!("+draws{goal_draws}")
+                } else {
+                    String::new()
+                };
+                format!("belt-{}:{sel}{progress}{draws}", model.name())
             }
             Self::Cem { model } => format!("cem-{}", model.name()),
             Self::Lmp => "lmp".into(),
@@ -261,12 +286,14 @@ pub fn run_one(
             model,
             selector,
             progress_first,
+            goal_draws,
         } => {
             let settings = PlanSettings {
                 model,
                 selector,
                 planner: PlannerConfig {
                     progress_first,
+                    goal_draws,
                     ..cfg.planner.clone()
                 },
                 seed,

@@ -477,6 +477,10 @@ pub struct PlanOutput {
     /// k = 0..=chain length): how far the search got, beyond the best path.
     #[serde(default)]
     pub nodes_by_tasks_done: Vec<usize>,
+    /// Goals drawn again because no node was fit to expand towards the one before
+    /// ([`PlannerConfig::goal_draws`]).
+    #[serde(default)]
+    pub goal_redraws: usize,
     /// Wall time of the plan (s).
     pub seconds: f64,
 }
@@ -538,6 +542,7 @@ pub fn plan_chain(
         states: solution.states.iter().map(|s| s.obs.to_vec()).collect(),
         cost: solution.cost,
         tasks_done,
+        goal_redraws: result.stats.goal_redraws,
         iterations: result.stats.iterations,
         nodes: result.stats.nodes,
         nodes_by_tasks_done,

@@ -95,6 +95,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task:l2",
         "belt-action:uniform",
         "belt-task:tdc64+progress",
+        "belt-task:tdc64+progress+draws16",
+        "belt-sim:l2+draws4",
         "cem-sim",
         "cem-task",
         "lmp",
@@ -114,6 +116,11 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-sim:tdcx",
         "cem-task+progress",
         "belt-task+progress:l2",
+        "belt-task+draws0",
+        "belt-task+draws",
+        "belt-task+draws4+draws8",
+        "belt-task+progress+progress",
+        "cem-sim+draws4",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
         assert!(e.contains("belt-sim"), "{bad}: {e}");
