@@ -93,13 +93,15 @@ pub struct TrainConfig {
     /// instead of the last step's weights. Checkpoints keep the raw weights for resuming and
     /// the average beside the optimiser state. `None`: the last step's weights.
     pub ema: Option<f64>,
-    /// Play-LMP only: start the decoder from this trained Play-GCBC (a policy folder, e.g.
+    /// Start the decoder from this trained Play-GCBC (a policy folder, e.g.
     /// `models/policy-gcbc`) instead of from the seed: its weights for the state and goal
-    /// inputs, hidden layers and action head are copied, the latent's input weights start at
-    /// zero (so training starts from the GCBC's actions; the latent's weights still get
-    /// gradients), and its state normaliser is used. The GCBC must have the
-    /// same sizes and options and have been trained on the same data. Plan recognition and
-    /// proposal start fresh. `None`: everything from the seed.
+    /// inputs, hidden layers and action head are copied and its state normaliser is used.
+    /// For a Play-LMP the latent's input weights start at zero (so training starts from the
+    /// GCBC's actions; the latent's weights still get gradients) and plan recognition and
+    /// proposal start fresh; for a Play-GCBC the whole policy starts from the old one (a
+    /// second training phase, e.g. with a decaying learning rate; the optimiser and the
+    /// weight average start afresh). The GCBC must have the same sizes and options and have
+    /// been trained on the same data. `None`: everything from the seed.
     pub init_decoder: Option<PathBuf>,
     /// Clip the global gradient norm to this (0 = off).
     pub grad_clip: f64,
@@ -1229,7 +1231,7 @@ pub fn train_on_data(
     })
 }
 
-/// Copies a trained Play-GCBC's decoder into a fresh Play-LMP's (see
+/// Copies a trained Play-GCBC's decoder into a fresh Play-LMP's or Play-GCBC's (see
 /// [`TrainConfig::init_decoder`]) and returns the GCBC's state normaliser.
 fn warm_start_decoder(
     model: &Model,
@@ -1241,16 +1243,10 @@ fn warm_start_decoder(
     let bad = |reason: String| {
         LearnError::Config(format!(
             "init_decoder `{}`: {reason}; it must be a Play-GCBC folder trained on the same data \
-             with the same sizes and options as this Play-LMP",
+             with the same sizes and options as this policy",
             dir.display()
         ))
     };
-    if dims.arch != Arch::Lmp {
-        return Err(LearnError::Config(
-            "init_decoder is for arch = \"lmp\" (it starts a Play-LMP's decoder from a Play-GCBC)"
-                .into(),
-        ));
-    }
     let old = checkpoint::read_config(dir)?;
     if old.dims.arch != Arch::Gcbc {
         return Err(bad(format!("its arch is {:?}", old.dims.arch)));
@@ -1300,12 +1296,16 @@ fn warm_start_decoder(
         let value = if name == "dec.l0.w" {
             // Columns: [state | goal | latent | optional inputs]; the GCBC has no latent.
             let cols = src.dim(1)?;
-            let latent = Tensor::zeros((src.dim(0)?, z), DType::F32, var.device())?;
-            let mut parts = vec![src.narrow(1, 0, xg)?, latent];
-            if cols > xg {
-                parts.push(src.narrow(1, xg, cols - xg)?);
+            if z == 0 {
+                src
+            } else {
+                let latent = Tensor::zeros((src.dim(0)?, z), DType::F32, var.device())?;
+                let mut parts = vec![src.narrow(1, 0, xg)?, latent];
+                if cols > xg {
+                    parts.push(src.narrow(1, xg, cols - xg)?);
+                }
+                Tensor::cat(&parts, 1)?
             }
-            Tensor::cat(&parts, 1)?
         } else {
             src
         };

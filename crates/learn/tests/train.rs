@@ -426,7 +426,7 @@ fn a_weight_average_is_the_written_policy_and_resumes_exactly() {
 }
 
 #[test]
-fn an_lmp_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
+fn a_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
     let tmp = tempfile::tempdir().unwrap();
     let data = toy_data(&tmp.path().join("data"));
     let gcbc = train_on_data(
@@ -459,17 +459,26 @@ fn an_lmp_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
     );
     assert!(fresh > gcbc_val + 1.0, "fresh {fresh}, gcbc {gcbc_val}");
 
-    // A GCBC of other sizes, or a warm start asked of a GCBC run, is refused by name.
+    // A GCBC of other sizes is refused by name.
     let wide = TrainConfig {
         hidden: 32,
         ..still(Some(&gcbc))
     };
     let e = train_on_data(&wide, &data, &tmp.path().join("wide"), go()).unwrap_err();
     assert!(e.to_string().contains("init_decoder"), "{e}");
-    let for_gcbc = TrainConfig {
+
+    // A GCBC started from the GCBC (a second training phase) starts at its loss: the same
+    // validation windows, the same weights.
+    let second = TrainConfig {
+        lr: 1e-9,
         init_decoder: Some(gcbc.clone()),
         ..tiny(Arch::Gcbc, 20)
     };
-    let e = train_on_data(&for_gcbc, &data, &tmp.path().join("g2"), go()).unwrap_err();
-    assert!(e.to_string().contains("arch = \"lmp\""), "{e}");
+    let g2_dir = tmp.path().join("g2");
+    train_on_data(&second, &data, &g2_dir, go()).unwrap();
+    let g2 = csv_val_losses(&g2_dir)[0];
+    assert!(
+        (g2 - gcbc_val).abs() < 0.02,
+        "second phase {g2}, gcbc {gcbc_val}"
+    );
 }
