@@ -281,6 +281,12 @@ pub struct ExecuteArgs {
     /// Print `{"replays":N,"successes":K,"verdicts":[..],"tasks_done":[..]}` as the last line.
     #[arg(long)]
     json: bool,
+    /// Write every execution step by step into this JSON file, beside the plan's predicted
+    /// node states: `{"state_names", "planned", "edge_ends", "executions": [{"success",
+    /// "tasks_done", "states"}]}` (`edge_ends[k]`: the step index of edge k's end state in
+    /// `states`, whose entry 0 is the start), to compare where the plan and the executions part.
+    #[arg(long)]
+    trace: Option<PathBuf>,
 }
 
 /// Run `belt execute`.
@@ -324,6 +330,34 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
         .iter()
         .map(|(_, traj)| detector.tasks_done_whole(traj))
         .collect();
+    if let Some(path) = &args.trace {
+        let edge_ends: Vec<u64> = plan
+            .edges
+            .iter()
+            .scan(0u64, |t, e| {
+                *t += u64::from(e.steps);
+                Some(*t)
+            })
+            .collect();
+        let executions: Vec<serde_json::Value> = traced
+            .iter()
+            .zip(&tasks_done)
+            .map(|((ok, traj), done)| {
+                serde_json::json!({"success": ok, "tasks_done": done, "states": traj})
+            })
+            .collect();
+        let names: Vec<&str> = belt_playground::layout::LAYOUT
+            .fields
+            .iter()
+            .map(|f| f.name)
+            .collect();
+        write_json(
+            path,
+            &serde_json::json!({"state_names": names, "planned": plan.states,
+                "edge_ends": edge_ends, "executions": executions}),
+        )?;
+        eprintln!("{} executions traced -> {}", traced.len(), path.display());
+    }
     if args.json {
         println!(
             "{}",

@@ -34,11 +34,60 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     let v = last_json(&out);
     assert_eq!(v["nodes"], 51);
     assert_eq!(v["chain"], "open_drawer,close_drawer");
-    let out = belt(&["execute", p, "--replays", "2", "--seed", "3", "--json"]);
+    let trace = tmp.path().join("trace.json");
+    let out = belt(&[
+        "execute",
+        p,
+        "--replays",
+        "2",
+        "--seed",
+        "3",
+        "--json",
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let v = last_json(&out);
     assert_eq!(v["replays"], 2);
     assert_eq!(v["verdicts"].as_array().unwrap().len(), 2);
+    // The trace holds the plan's predicted states and each execution from the start on, one
+    // state per control step, with its verdict as printed.
+    let plan_v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&trace).unwrap()).unwrap();
+    assert_eq!(t["planned"], plan_v["states"]);
+    assert_eq!(t["state_names"].as_array().unwrap().len(), 23);
+    let steps: u64 = plan_v["edges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["steps"].as_u64().unwrap())
+        .sum();
+    let ends = t["edge_ends"].as_array().unwrap();
+    assert_eq!(ends.last().and_then(|e| e.as_u64()).unwrap_or(0), steps);
+    let execs = t["executions"].as_array().unwrap();
+    assert_eq!(execs.len(), 2);
+    for (k, e) in execs.iter().enumerate() {
+        assert_eq!(e["success"], v["verdicts"][k]);
+        assert_eq!(e["tasks_done"], v["tasks_done"][k]);
+        // (The same start to within rounding: a reset settles the scene from wherever the
+        // simulator was.)
+        let start = |v: &serde_json::Value| -> Vec<f64> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let (a, b) = (start(&e["states"][0]), start(&plan_v["states"][0]));
+        assert_eq!(a.len(), b.len());
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9),
+            "{a:?} vs {b:?}"
+        );
+        assert_eq!(e["states"].as_array().unwrap().len() as u64, steps + 1);
+    }
 
     let res = tmp.path().join("r.jsonl");
     let r = res.to_str().unwrap();
