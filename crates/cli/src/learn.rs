@@ -7,7 +7,9 @@ use belt_eval::layout::{ACTION_NAMES, layout_info};
 use belt_eval::play::record_play;
 use belt_eval::rollouts::{RolloutConfig, collect_rollouts_with};
 use belt_learn::tdc::{TdcConfig, tdc_check, train_tdc};
-use belt_learn::{Arch, PlayData, Policy, TrainConfig, progress_bar, train_on_data};
+use belt_learn::{
+    Arch, PlayData, Policy, Sampling, TrainConfig, configure_sampling, progress_bar, train_on_data,
+};
 use belt_playground::play::PlayConfig;
 use belt_playground::task::Task;
 use clap::{Args, Subcommand, ValueEnum};
@@ -317,6 +319,18 @@ enum PolicyWhat {
         #[arg(long)]
         json: bool,
     },
+    /// Set how a policy folder's policy draws its actions (rewrites its policy.json; the
+    /// weights are untouched). Every user of the folder (the benchmark, BELT, rollouts)
+    /// then draws that way.
+    Configure {
+        /// Policy folder (policy.json + weights).
+        #[arg(long)]
+        model: PathBuf,
+        /// Factor on each logistic's scale when an action is drawn: 1 samples the learned
+        /// distribution (what training writes), 0 plays the drawn mixture component's mean.
+        #[arg(long)]
+        noise_scale: f32,
+    },
     /// The benchmark's trials recorded step by step (trial k is trial k of `check` with the
     /// same flags): start, goal, every state and action, into one JSON file; prints per task
     /// the success and the mean closest approaches of the gripper to its goal position and to
@@ -351,6 +365,11 @@ struct BenchArgs {
     /// Take the most probable mixture component's mean instead of sampling actions.
     #[arg(long)]
     greedy: bool,
+    /// Factor on each logistic's scale when an action is drawn, in place of the policy
+    /// folder's own (`belt policy configure`; 1: the learned distribution, 0: the drawn
+    /// component's mean).
+    #[arg(long)]
+    noise_scale: Option<f32>,
     /// Shortest rollout (control steps); a task whose scripted execution took longer gets
     /// that long. The benchmark's default is 96.
     #[arg(long, default_value_t = 96)]
@@ -366,8 +385,13 @@ impl BenchArgs {
         if self.min_steps == 0 {
             bail!("--min-steps 0 gives the policy no time; give at least 1");
         }
-        let policy = Policy::load_for_layout(&self.model, &layout_info())
+        let mut policy = Policy::load_for_layout(&self.model, &layout_info())
             .with_context(|| format!("loading the policy in {}", self.model.display()))?;
+        if let Some(noise_scale) = self.noise_scale {
+            policy
+                .set_sampling(Sampling { noise_scale })
+                .context("--noise-scale")?;
+        }
         let cfg = GoalReachingConfig {
             trials: self.trials,
             seed: self.seed,
@@ -398,6 +422,21 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
                 }
                 println!("{} mean success {:.3}", report.arch, report.mean);
             }
+            Ok(())
+        }
+        PolicyWhat::Configure { model, noise_scale } => {
+            let cfg = configure_sampling(
+                model,
+                Sampling {
+                    noise_scale: *noise_scale,
+                },
+            )
+            .with_context(|| format!("configuring the policy in {}", model.display()))?;
+            println!(
+                "{}: actions drawn with noise scale {}",
+                model.display(),
+                cfg.sampling.noise_scale
+            );
             Ok(())
         }
         PolicyWhat::Trace {

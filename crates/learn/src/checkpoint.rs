@@ -61,6 +61,42 @@ pub struct CheckpointConfig {
     pub metrics: CheckpointMetrics,
     /// FNV-1a hash (16 hex digits) of `policy.safetensors`.
     pub weights_hash: String,
+    /// How the policy draws its actions (an inference setting: training writes the
+    /// default, `belt policy configure` changes it; absent in older files, which read as
+    /// the default).
+    #[serde(default)]
+    pub sampling: Sampling,
+}
+
+/// How a policy draws an action from its mixture of discretised logistics.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sampling {
+    /// Factor on every logistic's scale when an action is drawn: 1 samples the learned
+    /// distribution (the default), 0 plays the drawn component's mean. The component is
+    /// always drawn from the learned weights (the most probable one alone reaches few goals,
+    /// docs/policy.md).
+    pub noise_scale: f32,
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Self { noise_scale: 1.0 }
+    }
+}
+
+impl Sampling {
+    /// Checks the settings, naming what is wrong and what is accepted.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.noise_scale.is_finite() && self.noise_scale >= 0.0) {
+            return Err(LearnError::Config(format!(
+                "sampling noise_scale must be a finite number at least 0 (1 samples the learned \
+                 distribution, 0 plays each drawn component's mean), got {}",
+                self.noise_scale
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Reads and parses `policy.json` of a checkpoint folder.
@@ -68,6 +104,24 @@ pub fn read_config(dir: &Path) -> Result<CheckpointConfig> {
     let path = dir.join(CONFIG_FILE);
     let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
     serde_json::from_str(&text).map_err(|source| LearnError::Json { path, source })
+}
+
+/// Sets how the policy in `dir` draws its actions: rewrites its `policy.json` (atomically,
+/// via a temporary file and a rename) with `sampling` and everything else as it was; the
+/// weights are not touched. Returns the new configuration.
+pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointConfig> {
+    sampling.validate()?;
+    let mut cfg = read_config(dir)?;
+    cfg.sampling = sampling;
+    let path = dir.join(CONFIG_FILE);
+    let tmp = dir.join(format!("{CONFIG_FILE}.tmp"));
+    let text = serde_json::to_string_pretty(&cfg).map_err(|source| LearnError::Json {
+        path: path.clone(),
+        source,
+    })?;
+    std::fs::write(&tmp, text).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
+    Ok(cfg)
 }
 
 /// Reads the weights of a checkpoint folder as raw bytes, checking them against the hash in

@@ -25,7 +25,7 @@ pub mod synthetic;
 pub mod tdc;
 pub mod train;
 
-pub use checkpoint::CheckpointConfig;
+pub use checkpoint::{CheckpointConfig, Sampling, configure_sampling};
 pub use data::{
     LayoutInfo, PlayData, PlayMeta, PlaySidecar, PlayWriter, RolloutData, RolloutInfo,
     RolloutSidecar, RolloutWriter,

@@ -10,7 +10,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use safetensors::{Dtype, SafeTensors};
 
-use crate::checkpoint::{self, CheckpointConfig, WEIGHTS_FILE};
+use crate::checkpoint::{self, CheckpointConfig, Sampling, WEIGHTS_FILE};
 use crate::data::LayoutInfo;
 use crate::error::{LearnError, Result};
 use crate::model::{Arch, LOG_SCALE_MIN, LOGVAR_MAX, LOGVAR_MIN};
@@ -253,6 +253,7 @@ impl Policy {
         let dir = dir.as_ref();
         let config = checkpoint::read_config(dir)?;
         config.dims.validate()?;
+        config.sampling.validate()?;
         let bytes = checkpoint::read_weights_bytes(dir, &config)?;
         let path = dir.join(WEIGHTS_FILE);
         let st = SafeTensors::deserialize(&bytes).map_err(|e| LearnError::CorruptCheckpoint {
@@ -338,6 +339,18 @@ impl Policy {
             });
         }
         Self::load(dir)
+    }
+
+    /// How actions are drawn (from `policy.json`, or [`Policy::set_sampling`]).
+    pub fn sampling(&self) -> Sampling {
+        self.config.sampling
+    }
+
+    /// Draw actions this way from now on (the checkpoint on disk is not changed).
+    pub fn set_sampling(&mut self, sampling: Sampling) -> Result<()> {
+        sampling.validate()?;
+        self.config.sampling = sampling;
+        Ok(())
     }
 
     /// The checkpoint's configuration.
@@ -487,6 +500,7 @@ impl Policy {
             &self.config.action_low,
             &self.config.action_high,
             greedy,
+            self.config.sampling.noise_scale,
             rng,
             out,
         );
@@ -630,8 +644,9 @@ pub(crate) fn read_f32(
 
 /// Samples one action chunk (`out.len() / a` actions of `a` entries, step-major) from MODL
 /// parameters and maps it from `[-1, 1]` to the bounds: one component for the whole chunk
-/// when `shared`, else one per action entry, drawn once and kept for every step. With
-/// `greedy`, the most probable component and its mean (nothing is drawn from `rng`).
+/// when `shared`, else one per action entry, drawn once and kept for every step, each
+/// logistic's scale times `noise_scale` ([`Sampling::noise_scale`]). With `greedy`, the most
+/// probable component and its mean (nothing is drawn from `rng`).
 #[allow(clippy::too_many_arguments)]
 fn sample_modl(
     params: &[f32],
@@ -642,6 +657,7 @@ fn sample_modl(
     low: &[f32],
     high: &[f32],
     greedy: bool,
+    noise_scale: f32,
     rng: &mut impl Rng,
     out: &mut [f32],
 ) {
@@ -671,7 +687,7 @@ fn sample_modl(
         let mean = params[lw + e * k + c];
         let log_s = params[lw + ck + e * k + c].max(LOG_SCALE_MIN);
         let v: f32 = rng.random_range(1e-5..1.0 - 1e-5);
-        let x = (mean + log_s.exp() * (v.ln() - (1.0 - v).ln())).clamp(-1.0, 1.0);
+        let x = (mean + noise_scale * log_s.exp() * (v.ln() - (1.0 - v).ln())).clamp(-1.0, 1.0);
         // Snap to the head's quantisation grid.
         let q = ((x + 1.0) * 0.5 * levels).round() / levels;
         out[e] = low[j] + q * (high[j] - low[j]);
@@ -894,20 +910,63 @@ mod tests {
         let mut mixed = 0;
         for _ in 0..200 {
             sample_modl(
-                &shared, a, k, 256, true, &low, &high, false, &mut rng, &mut out,
+                &shared, a, k, 256, true, &low, &high, false, 1.0, &mut rng, &mut out,
             );
             assert!(
                 out.iter().all(|&v| v < 0.0) || out.iter().all(|&v| v > 0.0),
                 "{out:?}"
             );
             sample_modl(
-                &per_entry, a, k, 256, false, &low, &high, false, &mut rng, &mut out,
+                &per_entry, a, k, 256, false, &low, &high, false, 1.0, &mut rng, &mut out,
             );
             mixed += usize::from(!(out.iter().all(|&v| v < 0.0) || out.iter().all(|&v| v > 0.0)));
         }
         assert!(
             mixed > 100,
             "per-entry components should mix: {mixed} of 200"
+        );
+    }
+
+    /// The noise scale multiplies each logistic's scale: at 0 an entry is its drawn
+    /// component's mean (on the head's grid), whatever the learned scale; at 1 wide
+    /// logistics spread the entries.
+    #[test]
+    fn a_zero_noise_scale_plays_the_drawn_components_mean() {
+        let (a, k) = (2, 2);
+        let mut head = vec![0.0f32; a * k];
+        for _ in 0..a {
+            head.extend_from_slice(&[-0.5, 0.5]);
+        }
+        head.extend(std::iter::repeat_n(0.0f32, a * k)); // scale 1: very wide
+        let (low, high) = (vec![-1.0f32; a], vec![1.0f32; a]);
+        let snap = |x: f32| -1.0 + 2.0 * (((x + 1.0) * 0.5 * 255.0).round() / 255.0);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(4);
+        let mut out = vec![0f32; a];
+        let (mut seen, mut off_grid) = ([0usize; 2], 0);
+        for _ in 0..200 {
+            sample_modl(
+                &head, a, k, 256, false, &low, &high, false, 0.0, &mut rng, &mut out,
+            );
+            for &v in &out {
+                let c = usize::from(v > 0.0);
+                assert!((v - snap([-0.5, 0.5][c])).abs() < 1e-6, "{v}");
+                seen[c] += 1;
+            }
+            sample_modl(
+                &head, a, k, 256, false, &low, &high, false, 1.0, &mut rng, &mut out,
+            );
+            off_grid += out
+                .iter()
+                .filter(|&&v| (v - snap(-0.5)).abs() > 0.05 && (v - snap(0.5)).abs() > 0.05)
+                .count();
+        }
+        assert!(
+            seen[0] > 100 && seen[1] > 100,
+            "both components drawn: {seen:?}"
+        );
+        assert!(
+            off_grid > 200,
+            "scale 1 spreads the entries: {off_grid} of 400"
         );
     }
 }

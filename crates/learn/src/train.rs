@@ -963,6 +963,7 @@ pub fn train_on_data(
         step: 0,
         metrics: CheckpointMetrics::default(),
         weights_hash: String::new(),
+        sampling: Default::default(),
     };
 
     // Resume or start fresh.

@@ -8,7 +8,8 @@ use belt_learn::checkpoint::{CONFIG_FILE, WEIGHTS_FILE};
 use belt_learn::synthetic;
 use belt_learn::train::{CHECKPOINTS_DIR, LOSSES_CSV};
 use belt_learn::{
-    Actor, Arch, LayoutInfo, LearnError, PlayData, Policy, TrainConfig, train_on_data,
+    Actor, Arch, LayoutInfo, LearnError, PlayData, Policy, Sampling, TrainConfig,
+    configure_sampling, train_on_data,
 };
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -481,4 +482,63 @@ fn a_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
         (g2 - gcbc_val).abs() < 0.02,
         "second phase {g2}, gcbc {gcbc_val}"
     );
+}
+
+/// `configure_sampling` rewrites policy.json alone; the loaded policy then draws with the
+/// new noise scale: at 0 each action entry is a component mean (so the spread of the actions
+/// shrinks), and bad scales are refused by name.
+#[test]
+fn sampling_is_configured_in_the_folder_and_a_zero_noise_scale_plays_component_means() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy_data(&tmp.path().join("data"));
+    let report =
+        train_on_data(&tiny(Arch::Gcbc, 200), &data, &tmp.path().join("run"), go()).unwrap();
+    let dir = report.policy_dir;
+    let weights = std::fs::read(dir.join(WEIGHTS_FILE)).unwrap();
+    let before = belt_learn::checkpoint::read_config(&dir).unwrap();
+    assert_eq!(before.sampling, Sampling::default());
+    assert_eq!(before.sampling.noise_scale, 1.0);
+
+    let (state, goal) = ([0.0, 0.0, 0.0, 1.0], [0.4, 0.0, 0.0, 1.0]);
+    let spread = |p: &Policy| {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let acts: Vec<Vec<f32>> = (0..300)
+            .map(|_| p.act(&state, &goal, &[], &mut rng).unwrap())
+            .collect();
+        let mean: f32 = acts.iter().map(|a| a[0]).sum::<f32>() / 300.0;
+        let var = acts.iter().map(|a| (a[0] - mean).powi(2)).sum::<f32>() / 300.0;
+        (acts, var)
+    };
+    let (_, var_1) = spread(&Policy::load(&dir).unwrap());
+    let after = configure_sampling(&dir, Sampling { noise_scale: 0.0 }).unwrap();
+    assert_eq!(after.sampling.noise_scale, 0.0);
+    assert_eq!(std::fs::read(dir.join(WEIGHTS_FILE)).unwrap(), weights);
+    assert_eq!(
+        belt_learn::CheckpointConfig {
+            sampling: Sampling::default(),
+            ..after
+        },
+        before
+    );
+    let policy = Policy::load(&dir).unwrap();
+    assert_eq!(policy.sampling().noise_scale, 0.0);
+    let (acts, var_0) = spread(&policy);
+    assert!(
+        var_0 < 0.5 * var_1,
+        "spread {var_0} at 0 against {var_1} at 1"
+    );
+    // Each entry is one of the (few) component means of this state: a handful of values.
+    let mut distinct: Vec<f32> = acts.iter().map(|a| a[0]).collect();
+    distinct.sort_by(f32::total_cmp);
+    distinct.dedup();
+    assert!(distinct.len() <= 3, "{distinct:?}");
+
+    for bad in [-0.5f32, f32::NAN, f32::INFINITY] {
+        let e = configure_sampling(&dir, Sampling { noise_scale: bad }).unwrap_err();
+        assert!(e.to_string().contains("noise_scale"), "{e}");
+        let mut p = Policy::load(&dir).unwrap();
+        assert!(p.set_sampling(Sampling { noise_scale: bad }).is_err());
+    }
+    // A refused setting leaves the folder as it was.
+    assert_eq!(Policy::load(&dir).unwrap().sampling().noise_scale, 0.0);
 }
