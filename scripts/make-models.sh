@@ -13,7 +13,8 @@
 # Each training run resumes when the script is rerun after an interruption; a finished run is
 # left as it is, and a finished data folder is not recorded again. MINUTES=... changes the
 # amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size,
-# GCBC_STEPS=... the shipped GCBC's training length,
+# GCBC_STEPS=... the shipped GCBC's training length, NOISE_SCALE=... the shipped policies'
+# sampling noise scale,
 # PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.2 --pause-probability 0.1",
 # the mix of the models before 2026-12-15).
 set -euo pipefail
@@ -58,17 +59,23 @@ install_model() { # run-folder model-subfolder destination
   cp "$1/losses.csv" "$3/losses.csv"
 }
 # The Play-LMP's decoder starts from the shipped GCBC (models/train-lmp.toml `init_decoder`).
+# The shipped policies draw their actions with each logistic's scale a quarter of the learned
+# one (`belt policy configure`; training and the corrective rounds sample as learned):
+# 0.667 / 0.639 on the benchmark for the GCBC / Play-LMP against 0.639 / 0.603 (docs/policy.md).
+NOISE_SCALE=${NOISE_SCALE:-0.25}
 install_model out/train-gcbc policy models/policy-gcbc
+"$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
-# D_pi from the policy BELT plans with by default, the GCBC (goals are its tasks).
+# D_pi from the policy BELT plans with by default, the GCBC as installed (goals are its tasks).
 if [ ! -f out/rollouts/rollouts.json ]; then
-  "$BELT" rollouts --policy out/train-gcbc/policy --play out/play --count 20000 --seed 0 --out out/rollouts
+  "$BELT" rollouts --policy models/policy-gcbc --play out/play --count 20000 --seed 0 --out out/rollouts
 fi
 "$BELT" train tdc --data out/play,out/rollouts --out out/train-tdc --seed 0
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0
 "$BELT" train action-model --config models/train-action-model.toml --data out/play,out/rollouts --out out/train-action-model --seed 0
 "$BELT" goals --data out/rollouts --count 2500 --seed 0 --out models/goals.json
 install_model out/train-lmp policy models/policy
+"$BELT" policy configure --model models/policy --noise-scale "$NOISE_SCALE"
 install_model out/train-tdc tdc models/tdc
 install_model out/train-task-model task-model models/task-model
 install_model out/train-action-model action-model models/action-model
