@@ -37,7 +37,7 @@ demo: setup
 	./target/release/belt execute out/demo/plan.json --replays 9 --seed 0 --frames out/demo/execution
 	@echo "== Table 1 rows on $(DEMO_CHAINS) Chain-4 chains (results resume from out/demo/eval-<models>.jsonl)."
 	@# One results file per set of committed models: a rerun resumes, new models start afresh.
-	m=$$(cat models/*/*.safetensors models/goals.json | sha256sum | cut -c1-12); \
+	m=$$(cat models/*/*.safetensors models/*/*.json models/goals.json | sha256sum | cut -c1-12); \
 	./target/release/belt eval --methods belt-task,chain-lmp --chains $(DEMO_CHAINS) --seed 1 --out out/demo/eval-$$m.jsonl && \
 	./target/release/belt report out/demo/eval-$$m.jsonl --out out/demo/report | sed -n '1,8p'
 	@echo "pictures: out/demo/skills/, out/demo/plan/ (planned states), out/demo/execution/ (first execution)"
