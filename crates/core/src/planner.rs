@@ -138,6 +138,7 @@ pub struct PlanStats {
     pub first_solution_iteration: Option<usize>,
     /// Goals drawn again because no node was fit to expand towards the one before
     /// ([`PlannerConfig::goal_draws`]).
+    #[serde(default)]
     pub goal_redraws: usize,
     /// Time per phase.
     pub phases: PhaseTimes,
@@ -297,7 +298,7 @@ where
                 break;
             }
 
-            let (mut t1, mut t2) = (Duration::ZERO, Duration::ZERO);
+            let (mut sample_time, mut select_time) = (Duration::ZERO, Duration::ZERO);
             let mut draw = 1;
             let (task, steps, parent) = loop {
                 let t0 = Instant::now();
@@ -311,8 +312,8 @@ where
                     self.selector.select(goal, rng).map(Some)
                 }
                 .map_err(|source| PlanError::Select { iteration, source })?;
-                t1 += ts - t0;
-                t2 += ts.elapsed();
+                sample_time += ts - t0;
+                select_time += ts.elapsed();
                 match parent {
                     Some(parent) => break (task, steps, parent),
                     None => {
@@ -321,7 +322,7 @@ where
                     }
                 }
             };
-            let t2_end = Instant::now();
+            let t2 = Instant::now();
             let parent_node = &tree[parent];
             let edge: Edge<S> = self
                 .propagator
@@ -391,9 +392,9 @@ where
             }
             let t5 = Instant::now();
 
-            phases.sample += t1;
-            phases.select += t2;
-            phases.propagate += t3 - t2_end;
+            phases.sample += sample_time;
+            phases.select += select_time;
+            phases.propagate += t3 - t2;
             phases.detect += t4 - t3;
             phases.insert += t5 - t4;
             iteration += 1;
