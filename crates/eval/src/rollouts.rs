@@ -48,8 +48,9 @@ pub struct RolloutConfig {
     pub dt_max: usize,
     /// Fraction of rollouts whose goal is any play row (drawn uniformly over the stream)
     /// instead of one `dt_min..=dt_max` steps ahead of the start. Default 0: with 0.5 the task
-    /// model predicted fewer completions (BELT-task found 26% of Chain-2 plans instead of 73%)
-    /// and the plans executed no better (feasible 2% against 1%; docs/results.md).
+    /// model predicts fewer completions. Of its Chain-2 plans 16-19% replay (0-3% with the
+    /// default), but it finds a sixth as many Chain-4 plans, and none of those replays
+    /// (docs/results.md).
     pub any_goal_fraction: f64,
     /// Seed; rollout `k` uses stream `k + 1`.
     pub seed: u64,
