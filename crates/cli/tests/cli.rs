@@ -1,7 +1,7 @@
 //! The `belt` binary's conventions: last-line JSON, readable errors, non-zero exit codes.
 
 mod common;
-use common::{belt, last_json};
+use common::{belt, fails, last_json};
 
 #[test]
 fn chains_prints_the_pinned_count_as_json() {
@@ -115,4 +115,44 @@ fn bad_play_settings_name_the_flag_and_record_nothing() {
         assert!(err.contains(named), "{flags:?}: {err}");
         assert!(!out_dir.exists(), "{flags:?} wrote {o}");
     }
+}
+
+#[test]
+fn policy_configure_sets_the_noise_scale_and_refuses_bad_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("gcbc");
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = common::root().join("models/policy-gcbc");
+    for f in ["policy.json", "policy.safetensors"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    let d = dir.to_str().unwrap();
+    let out = belt(&["policy", "configure", "--model", d, "--noise-scale", "0.5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap();
+    assert_eq!(cfg["sampling"]["noise_scale"], 0.5);
+    assert_eq!(
+        std::fs::read(dir.join("policy.safetensors")).unwrap(),
+        std::fs::read(src.join("policy.safetensors")).unwrap()
+    );
+    let err = fails(&["policy", "configure", "--model", d, "--noise-scale=-1"]);
+    assert!(err.contains("noise_scale"), "{err}");
+    let err = fails(&[
+        "policy",
+        "configure",
+        "--model",
+        "/nonexistent/policy",
+        "--noise-scale",
+        "1",
+    ]);
+    assert!(err.contains("/nonexistent/policy"), "{err}");
+    // The refused settings left the folder as the last good one wrote it.
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap();
+    assert_eq!(cfg["sampling"]["noise_scale"], 0.5);
 }
