@@ -305,15 +305,19 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     if args.every == 0 {
         bail!("--every 0 is not a frame interval; give at least 1");
     }
-    let policy = Policy::load_for_layout(&args.policy, &layout_info())?;
+    let layout = layout_info();
+    let policy = Policy::load_for_layout(&args.policy, &layout)?;
     let traced = execute_traced(&plan.problem, &policy, &plan.edges, args.replays, args.seed)?;
+    // The step index of each edge's end state in an execution (entry 0 is the start).
+    let ends: Vec<usize> = plan
+        .edges
+        .iter()
+        .scan(0usize, |t, e| {
+            *t += e.steps as usize;
+            Some(*t)
+        })
+        .collect();
     if let (Some(dir), Some((_, traj))) = (&args.frames, traced.first()) {
-        let mut ends = Vec::new();
-        let mut t = 0usize;
-        for e in &plan.edges {
-            t += e.steps as usize;
-            ends.push(t);
-        }
         let states: Vec<(usize, Vec<f64>)> = traj
             .iter()
             .enumerate()
@@ -331,14 +335,6 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
         .map(|(_, traj)| detector.tasks_done_whole(traj))
         .collect();
     if let Some(path) = &args.trace {
-        let edge_ends: Vec<u64> = plan
-            .edges
-            .iter()
-            .scan(0u64, |t, e| {
-                *t += u64::from(e.steps);
-                Some(*t)
-            })
-            .collect();
         let executions: Vec<serde_json::Value> = traced
             .iter()
             .zip(&tasks_done)
@@ -346,15 +342,10 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
                 serde_json::json!({"success": ok, "tasks_done": done, "states": traj})
             })
             .collect();
-        let names: Vec<&str> = belt_playground::layout::LAYOUT
-            .fields
-            .iter()
-            .map(|f| f.name)
-            .collect();
         write_json(
             path,
-            &serde_json::json!({"state_names": names, "planned": plan.states,
-                "edge_ends": edge_ends, "executions": executions}),
+            &serde_json::json!({"state_names": layout.names, "planned": plan.states,
+                "edge_ends": ends, "executions": executions}),
         )?;
         eprintln!("{} executions traced -> {}", traced.len(), path.display());
     }

@@ -115,13 +115,18 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
     cfg.sampling = sampling;
     let path = dir.join(CONFIG_FILE);
     let tmp = dir.join(format!("{CONFIG_FILE}.tmp"));
-    let text = serde_json::to_string_pretty(&cfg).map_err(|source| LearnError::Json {
-        path: path.clone(),
-        source,
-    })?;
-    std::fs::write(&tmp, text).map_err(io_err(&tmp))?;
+    write_pretty_json(&tmp, &cfg)?;
     std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
     Ok(cfg)
+}
+
+/// Writes `value` as pretty-printed JSON to `path`.
+fn write_pretty_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let json = serde_json::to_string_pretty(value).map_err(|source| LearnError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    std::fs::write(path, json).map_err(io_err(path))
 }
 
 /// Reads the weights of a checkpoint folder as raw bytes, checking them against the hash in
@@ -196,12 +201,7 @@ pub(crate) fn write_checkpoint_files<C: Serialize>(
     if let Some(o) = optim {
         candle_core::safetensors::save(o, tmp.join(OPTIM_FILE))?;
     }
-    let cpath = tmp.join(files.1);
-    let json = serde_json::to_string_pretty(cfg).map_err(|source| LearnError::Json {
-        path: cpath.clone(),
-        source,
-    })?;
-    std::fs::write(&cpath, json).map_err(io_err(&cpath))?;
+    write_pretty_json(&tmp.join(files.1), cfg)?;
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
     }
