@@ -71,19 +71,23 @@ impl Method {
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
-        let (mut progress_first, mut goal_draws) = (false, 1u32);
+        let (mut progress_first, mut draws) = (false, None);
         for suffix in parts {
             if !body.starts_with("belt-") {
                 return Err(bad());
             }
             match suffix {
                 "progress" if !progress_first => progress_first = true,
-                _ => match suffix.strip_prefix("draws").and_then(|n| n.parse().ok()) {
-                    Some(n) if n >= 1 && goal_draws == 1 => goal_draws = n,
+                _ => match suffix
+                    .strip_prefix("draws")
+                    .and_then(|n| n.parse::<u32>().ok())
+                {
+                    Some(n) if n >= 1 && draws.is_none() => draws = Some(n),
                     _ => return Err(bad()),
                 },
             }
         }
+        let goal_draws = draws.unwrap_or(1);
         let (head, sel) = match body.split_once(':') {
             Some((h, sel)) => (h, Some(sel)),
             None => (body, None),

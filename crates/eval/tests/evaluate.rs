@@ -119,6 +119,7 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task+draws0",
         "belt-task+draws",
         "belt-task+draws4+draws8",
+        "belt-task+draws1+draws4",
         "belt-task+progress+progress",
         "cem-sim+draws4",
     ] {
