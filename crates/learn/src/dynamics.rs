@@ -13,7 +13,13 @@
 //!   ([`ActionModel::rollout`], [`ActionModel::rollout_with`]).
 //!
 //! Both networks are ReLU MLPs `input → hidden^layers → state_dim`; the output is the change of
-//! state in units of its training standard deviation. Held-out data is split by episode (by
+//! state in units of its training standard deviation. With [`DynamicsConfig::components`]
+//! `K > 1` the output is instead a mixture of `K` such changes with their weights'
+//! logits (`K·state_dim + K` entries), trained winner-takes-all (multiple-choice learning:
+//! the component nearest the outcome is fitted, the weights learn which is nearest), and a
+//! prediction is the most probable component's change:
+//! an edge either does a thing or does not, where the mean of a bimodal outcome would be a
+//! blend of partial progress that no rollout shows. Held-out data is split by episode (by
 //! rollout for the task model), as for the TDC.
 //!
 //! Training follows [`crate::train_tdc`]: seeded initialisation, batch `k` drawn from
@@ -108,6 +114,10 @@ pub struct DynamicsConfig {
     pub hidden: usize,
     /// Hidden layers.
     pub layers: usize,
+    /// Mixture components of the predicted change of state: 1 (the default) is the L2
+    /// regression; `K > 1` a `K`-component mixture whose most probable component is the
+    /// prediction (module docs).
+    pub components: usize,
     /// Samples per batch.
     pub batch: usize,
     /// Optimiser steps.
@@ -143,6 +153,7 @@ impl Default for DynamicsConfig {
         Self {
             hidden: 256,
             layers: 2,
+            components: 1,
             batch: 256,
             steps: 4_000,
             lr: 1e-3,
@@ -174,8 +185,8 @@ impl DynamicsConfig {
 
     fn validate(&self, kind: DynamicsKind) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("{}: {m}", kind.noun())));
-        if self.batch == 0 || self.hidden == 0 || self.layers == 0 {
-            return bad("batch, hidden and layers must be positive".into());
+        if self.batch == 0 || self.hidden == 0 || self.layers == 0 || self.components == 0 {
+            return bad("batch, hidden, layers and components must be positive".into());
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad(format!("lr must be positive, got {}", self.lr));
@@ -224,6 +235,14 @@ pub struct DynamicsDims {
     pub layers: usize,
     /// Task model: the duration feature is `T / horizon_scale`.
     pub horizon_scale: f32,
+    /// Mixture components of the output (1: a single change of state; absent in checkpoints
+    /// written before mixtures, which are all 1).
+    #[serde(default = "one")]
+    pub components: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl DynamicsDims {
@@ -235,11 +254,31 @@ impl DynamicsDims {
         }
     }
 
+    /// Size of the network's output: the change of state, or with `K > 1` components `K`
+    /// changes then `K` logits of their weights.
+    pub fn output_dim(&self) -> usize {
+        match self.components {
+            1 => self.state_dim,
+            k => k * (self.state_dim + 1),
+        }
+    }
+
     fn sizes(&self) -> Vec<usize> {
         std::iter::once(self.input_dim())
             .chain(std::iter::repeat_n(self.hidden, self.layers))
-            .chain(std::iter::once(self.state_dim))
+            .chain(std::iter::once(self.output_dim()))
             .collect()
+    }
+
+    /// The predicted change (normalised) in a network output: the most probable component's.
+    fn mode<'a>(&self, y: &'a [f32]) -> &'a [f32] {
+        let (s, k) = (self.state_dim, self.components);
+        if k == 1 {
+            return &y[..s];
+        }
+        let logits = &y[k * s..k * s + k];
+        let best = (0..k).fold(0, |b, i| if logits[i] > logits[b] { i } else { b });
+        &y[best * s..(best + 1) * s]
     }
 
     fn validate(&self) -> Result<()> {
@@ -247,7 +286,12 @@ impl DynamicsDims {
             DynamicsKind::TaskModel => self.horizon_scale > 0.0 && self.action_dim == 0,
             DynamicsKind::ActionModel => self.action_dim > 0 && self.latent_dim == 0,
         };
-        if self.state_dim == 0 || self.hidden == 0 || self.layers == 0 || !cond {
+        if self.state_dim == 0
+            || self.hidden == 0
+            || self.layers == 0
+            || self.components == 0
+            || !cond
+        {
             return Err(LearnError::Config(format!(
                 "{} sizes are inconsistent: {self:?}",
                 self.kind.noun()
@@ -652,6 +696,7 @@ fn rollout_data_hash(data: &RolloutData) -> String {
 struct DeltaNet {
     params: Params,
     mlp: Mlp,
+    components: usize,
 }
 
 impl DeltaNet {
@@ -665,7 +710,11 @@ impl DeltaNet {
             &mut src,
             dev,
         )?;
-        Ok(Self { params, mlp })
+        Ok(Self {
+            params,
+            mlp,
+            components: dims.components,
+        })
     }
 
     fn tensors(&self) -> HashMap<String, Tensor> {
@@ -676,13 +725,37 @@ impl DeltaNet {
             .collect()
     }
 
-    /// Mean squared error (normalised units) and the squared error in state units summed over
-    /// entries, averaged over rows.
+    /// The training loss and the squared error of the prediction in state units, averaged over
+    /// entries and rows. One component: the mean squared error in normalised units. `K > 1`:
+    /// the nearest component's mean squared error plus the cross-entropy of the weights
+    /// against which component was nearest; the error is the most probable component's.
     fn loss(&self, x: &Tensor, y: &Tensor, delta_std: &Tensor) -> Result<(Tensor, Tensor)> {
-        let err = (self.mlp.forward(x)? - y)?;
-        let mse = err.sqr()?.mean_all()?;
-        let raw = err.broadcast_mul(delta_std)?.sqr()?.mean_all()?;
-        Ok((mse, raw))
+        let out = self.mlp.forward(x)?;
+        let (k, s) = (self.components, y.dim(1)?);
+        if k == 1 {
+            let err = (out - y)?;
+            let mse = err.sqr()?.mean_all()?;
+            let raw = err.broadcast_mul(delta_std)?.sqr()?.mean_all()?;
+            return Ok((mse, raw));
+        }
+        let b = y.dim(0)?;
+        let mu = out.narrow(1, 0, k * s)?.reshape((b, k, s))?;
+        let logits = out.narrow(1, k * s, k)?;
+        let err = mu.broadcast_sub(&y.unsqueeze(1)?)?;
+        let d2 = err.sqr()?.mean(2)?;
+        // Winner takes all: the nearest component learns the outcome, and the weights learn
+        // which component is nearest.
+        let nearest = d2.argmin_keepdim(1)?;
+        let fit = d2.gather(&nearest, 1)?.mean_all()?;
+        let log_w = candle_nn::ops::log_softmax(&logits, 1)?;
+        let choice = log_w.gather(&nearest, 1)?.mean_all()?.neg()?;
+        let pick = |idx: &Tensor| -> Result<Tensor> {
+            let idx = idx.unsqueeze(2)?.broadcast_as((b, 1, s))?.contiguous()?;
+            Ok(err.gather(&idx, 1)?.squeeze(1)?)
+        };
+        let mode_err = pick(&logits.argmax_keepdim(1)?)?;
+        let raw = mode_err.broadcast_mul(delta_std)?.sqr()?.mean_all()?;
+        Ok(((fit + choice)?, raw))
     }
 }
 
@@ -748,6 +821,7 @@ pub fn train_task_model(
             hidden: cfg.hidden,
             layers: cfg.layers,
             horizon_scale: cfg.horizon_scale,
+            components: cfg.components,
         },
         data_hash: rollout_data_hash(&data),
         layout: meta.layout,
@@ -831,6 +905,7 @@ pub fn train_action_model(
             hidden: cfg.hidden,
             layers: cfg.layers,
             horizon_scale: cfg.horizon_scale,
+            components: cfg.components,
         },
         data_hash: folders
             .iter()
@@ -1225,7 +1300,7 @@ impl Plain {
         let y = self
             .mlp
             .forward(&scratch.input, &mut scratch.a, &mut scratch.b);
-        self.enc.decode(x, y, out);
+        self.enc.decode(x, self.enc.dims.mode(y), out);
         Ok(())
     }
 }

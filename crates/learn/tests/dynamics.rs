@@ -42,6 +42,12 @@ fn go() -> impl FnMut(&belt_learn::TrainProgress) -> ControlFlow<()> {
 /// Toy D_π: the point of `synthetic` moves toward the goal at a rate set by `z[0]`; `z[1]` is
 /// noise the model must learn to ignore.
 fn toy_rollouts(dir: &Path, n: usize, seed: u64) {
+    toy_rollouts_with(dir, n, seed, 0.0);
+}
+
+/// [`toy_rollouts`] where with probability `p_stuck`, drawn per rollout and seen by no input,
+/// the point does not move at all: the end state is bimodal.
+fn toy_rollouts_with(dir: &Path, n: usize, seed: u64, p_stuck: f64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let info = RolloutSidecar {
         format_version: 1,
@@ -65,11 +71,16 @@ fn toy_rollouts(dir: &Path, n: usize, seed: u64) {
             .chain([1.0])
             .collect();
         let z = vec![rng.random_range(0.2..1.0f32), rng.random_range(-1.0..1.0)];
+        let gain = if p_stuck > 0.0 && rng.random_bool(p_stuck) {
+            0.0
+        } else {
+            0.2
+        };
         let (mut states, mut actions) = (Vec::new(), Vec::new());
         states.extend(p.iter().copied().chain([1.0]));
         for _ in 0..horizon {
             let a: [f32; 3] = std::array::from_fn(|i| {
-                (0.2 * z[0] * (goal[i] - p[i])).clamp(-synthetic::MAX_STEP, synthetic::MAX_STEP)
+                (gain * z[0] * (goal[i] - p[i])).clamp(-synthetic::MAX_STEP, synthetic::MAX_STEP)
             });
             for i in 0..3 {
                 p[i] += a[i];
@@ -362,6 +373,13 @@ fn candle_forward(dir: &Path, kind: DynamicsKind, x: &[f32], cond: &[f32]) -> Ve
         }
     }
     let y = h.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    // A mixture's output is K changes then K logits: take the most probable component's.
+    let k = y.len() / (x.len() + 1);
+    let best = (0..k)
+        .max_by(|&a, &b| y[k * x.len() + a].total_cmp(&y[k * x.len() + b]))
+        .filter(|_| k > 1)
+        .unwrap_or(0);
+    let y = &y[best * x.len()..];
     let (m, s) = (v("norm.delta_mean"), v("norm.delta_std"));
     (0..x.len()).map(|j| x[j] + m[j] + s[j] * y[j]).collect()
 }
@@ -416,4 +434,90 @@ fn plain_inference_equals_a_candle_forward() {
         let expected = candle_forward(&rep.model_dir, DynamicsKind::ActionModel, x, &cond);
         assert_close(&out, &expected);
     }
+}
+
+/// Held-out rollouts of the bimodal toy D_π: the mean distance of the prediction to the nearer
+/// of the two outcomes (the start, or the end the point reaches when it moves), over the
+/// distance between them.
+fn blend_ratio(model: &TaskModel, data: &RolloutData) -> f64 {
+    let held = belt_learn::dynamics::task_model_held_out(model.config(), data).unwrap();
+    let mut out = [0f32; 4];
+    let (mut ratio, mut n) = (0f64, 0usize);
+    let dist = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| f64::from(x - y).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    for &e in &held {
+        let (ep, info) = (&data.play.episodes[e], &data.infos[e]);
+        let x0 = data.play.state(ep.start);
+        let end = data.play.state(ep.end - 1);
+        // The outcome had the point moved, from a rollout's own movement when it did.
+        let moved = dist(x0, end) > 1e-6;
+        if !moved {
+            continue;
+        }
+        model
+            .predict(x0, &info.goal, &info.z, info.horizon, &mut out)
+            .unwrap();
+        let gap = dist(x0, end);
+        if gap < 0.2 {
+            continue;
+        }
+        ratio += dist(&out, x0).min(dist(&out, end)) / gap;
+        n += 1;
+    }
+    assert!(n >= 20, "{n} held-out rollouts that moved");
+    ratio / n as f64
+}
+
+#[test]
+fn a_mixture_task_model_predicts_one_outcome_where_the_l2_model_blends_two() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("rollouts");
+    toy_rollouts_with(&d, 400, 6, 0.5);
+    let data = RolloutData::load(&d).unwrap();
+    let l2 = train_task_model(&cfg(600), &d, &tmp.path().join("l2"), go()).unwrap();
+    let mix_cfg = DynamicsConfig {
+        components: 2,
+        ..cfg(600)
+    };
+    let mix = train_task_model(&mix_cfg, &d, &tmp.path().join("mix"), go()).unwrap();
+    let l2 = TaskModel::load(&l2.model_dir).unwrap();
+    let mix_model = TaskModel::load(&mix.model_dir).unwrap();
+    assert_eq!(mix_model.config().dims.components, 2);
+    let (b_l2, b_mix) = (blend_ratio(&l2, &data), blend_ratio(&mix_model, &data));
+    // The L2 model predicts about half-way; the mixture one outcome or the other.
+    assert!(b_l2 > 0.3, "L2 blend ratio {b_l2}");
+    assert!(b_mix < 0.5 * b_l2, "mixture {b_mix} against L2 {b_l2}");
+    // The plain-f32 prediction is the candle forward's most probable component.
+    let map: HashMap<String, Tensor> = candle_core::safetensors::load(
+        mix.model_dir.join(DynamicsKind::TaskModel.files().0),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let v = |n: &str| map[n].to_vec1::<f32>().unwrap();
+    let (sm, ss) = (v("norm.state_mean"), v("norm.state_std"));
+    let (zm, zs) = (v("norm.z_mean"), v("norm.z_std"));
+    let mut out = [0f32; 4];
+    for e in [0usize, 5, 19] {
+        let (x, info) = (data.play.state(data.play.episodes[e].start), &data.infos[e]);
+        mix_model
+            .predict(x, &info.goal, &info.z, info.horizon, &mut out)
+            .unwrap();
+        let mut cond: Vec<f32> = (0..4).map(|j| (info.goal[j] - sm[j]) / ss[j]).collect();
+        cond.extend((0..2).map(|j| (info.z[j] - zm[j]) / zs[j]));
+        cond.push(info.horizon as f32 / 24.0);
+        let expected = candle_forward(&mix.model_dir, DynamicsKind::TaskModel, x, &cond);
+        assert_close(&out, &expected);
+    }
+    // Zero components is refused by name.
+    let bad = DynamicsConfig {
+        components: 0,
+        ..cfg(10)
+    };
+    let e = train_task_model(&bad, &d, &tmp.path().join("bad"), go()).unwrap_err();
+    assert!(e.to_string().contains("components"), "{e}");
 }
