@@ -464,14 +464,15 @@ impl Model {
                 let (mu_q, lv_q) = split_gaussian(&q, z)?;
                 let (mu_p, lv_p) = split_gaussian(&p, z)?;
                 let zs = (&mu_q + (lv_q.affine(0.5, 0.0)?.exp()? * eps)?)?;
-                let (kl, kl_train) = match balance {
+                let (kl, kl_train, to_prior) = match balance {
                     None => {
                         let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
-                        (kl.clone(), kl)
+                        let to_prior = gaussian_kl(&mu_q.detach(), &lv_q.detach(), &mu_p, &lv_p)?;
+                        (kl.clone(), kl, to_prior)
                     }
                     Some(a) => balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, a)?,
                 };
-                let kl_train = free_nats_floor(&kl, kl_train, free_nats)?;
+                let kl_train = free_nats_floor(&kl, kl_train, &to_prior, free_nats)?;
                 let zr = zs.contiguous()?.index_select(win, 0)?;
                 (vec![b.x.clone(), b.g.clone(), zr], Some(kl), Some(kl_train))
             }
@@ -540,26 +541,37 @@ fn gaussian_kl(mu_q: &Tensor, lv_q: &Tensor, mu_p: &Tensor, lv_p: &Tensor) -> Re
     Ok(per.sum(1)?.mean_all()?)
 }
 
-/// KL(q ‖ p) for reporting (no gradient) and the same value whose gradient moves p with
-/// weight `a` and q with `1 - a` (KL balancing), from two KL evaluations.
+/// KL(q ‖ p) for reporting (no gradient), the same value whose gradient moves p with
+/// weight `a` and q with `1 - a` (KL balancing), and its part that moves p alone (weight
+/// `a`), from two KL evaluations.
 fn balanced_kl(
     mu_q: &Tensor,
     lv_q: &Tensor,
     mu_p: &Tensor,
     lv_p: &Tensor,
     a: f64,
-) -> Result<(Tensor, Tensor)> {
+) -> Result<(Tensor, Tensor, Tensor)> {
     let to_p = gaussian_kl(&mu_q.detach(), &lv_q.detach(), mu_p, lv_p)?;
     let to_q = gaussian_kl(mu_q, lv_q, &mu_p.detach(), &lv_p.detach())?;
-    let train = (to_p.affine(a, 0.0)? + to_q.affine(1.0 - a, 0.0)?)?;
-    Ok((to_p.detach(), train))
+    let prior_part = to_p.affine(a, 0.0)?;
+    let train = (&prior_part + to_q.affine(1.0 - a, 0.0)?)?;
+    Ok((to_p.detach(), train, prior_part))
 }
 
 /// `max(kl, free_nats)` as a training term: `kl_train` (whose value is `kl`'s) above the
-/// threshold, the constant `free_nats` (no gradient) below it.
-fn free_nats_floor(kl: &Tensor, kl_train: Tensor, free_nats: f64) -> Result<Tensor> {
+/// threshold. Below it the value is `free_nats` and only `to_prior`'s gradient remains: the
+/// plan recogniser is free to carry that many nats, while the plan proposal, which the policy
+/// samples its plans from at test time, is still fitted to the recogniser. (Stopping the
+/// proposal's gradient too would leave it untrained for as long as the KL stays below the
+/// floor, and the policy would act on plans drawn from its initialisation.)
+fn free_nats_floor(
+    kl: &Tensor,
+    kl_train: Tensor,
+    to_prior: &Tensor,
+    free_nats: f64,
+) -> Result<Tensor> {
     if free_nats > 0.0 && f64::from(kl.to_scalar::<f32>()?) < free_nats {
-        Ok(kl_train.detach().affine(0.0, free_nats)?)
+        Ok((to_prior - to_prior.detach())?.affine(1.0, free_nats)?)
     } else {
         Ok(kl_train)
     }
@@ -668,7 +680,7 @@ mod tests {
             })
         };
         let plain = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p).unwrap();
-        let (value, bal) = balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, 0.8).unwrap();
+        let (value, bal, _) = balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, 0.8).unwrap();
         let (pv, bv, vv) = (
             plain.to_scalar::<f32>().unwrap(),
             bal.to_scalar::<f32>().unwrap(),
@@ -688,41 +700,63 @@ mod tests {
         }
     }
 
-    /// Free nats: below the threshold the term is the threshold and moves nothing; above it,
-    /// the KL itself with its gradient.
+    /// Free nats: below the threshold the term is the threshold and moves only the prior;
+    /// above it, the KL itself with its gradient to both.
     #[test]
-    fn free_nats_floor_the_kl_and_stop_its_gradient_below() {
+    fn free_nats_floor_the_kl_and_stop_only_the_recognisers_gradient_below() {
         let dev = Device::Cpu;
-        let mu_q = candle_core::Var::from_tensor(
-            &Tensor::from_vec(vec![0.5f32, -0.25, 1.0], (1, 3), &dev).unwrap(),
-        )
-        .unwrap();
-        let zeros = Tensor::zeros((1, 3), DType::F32, &dev).unwrap();
-        let kl = gaussian_kl(&mu_q, &zeros, &zeros, &zeros).unwrap();
-        let v = f64::from(kl.to_scalar::<f32>().unwrap());
-        assert!((v - 0.5 * (0.25 + 0.0625 + 1.0)).abs() < 1e-6, "{v}");
-        let grad_norm = |t: &Tensor| {
-            let g = t.backward().unwrap();
-            g.get(&mu_q)
-                .map(|g| {
-                    g.sqr()
-                        .unwrap()
-                        .sum_all()
-                        .unwrap()
-                        .to_scalar::<f32>()
-                        .unwrap()
-                })
-                .unwrap_or(0.0)
+        let var = |v: Vec<f32>| {
+            candle_core::Var::from_tensor(&Tensor::from_vec(v, (1, 3), &dev).unwrap()).unwrap()
         };
-        for (free, value, moves) in [
-            (0.0, v, true),
-            (v / 2.0, v, true),
-            (2.0 * v, 2.0 * v, false),
-        ] {
-            let t = free_nats_floor(&kl, kl.clone(), free).unwrap();
-            let got = f64::from(t.to_scalar::<f32>().unwrap());
-            assert!((got - value).abs() < 1e-6, "free {free}: {got} vs {value}");
-            assert_eq!(grad_norm(&t) > 1e-6, moves, "free {free}");
+        let mu_q = var(vec![0.5f32, -0.25, 1.0]);
+        let mu_p = var(vec![0.0f32; 3]);
+        let zeros = Tensor::zeros((1, 3), DType::F32, &dev).unwrap();
+        let grad_norms = |t: &Tensor| {
+            let g = t.backward().unwrap();
+            [&mu_q, &mu_p].map(|v| {
+                g.get(v)
+                    .map(|g| {
+                        g.sqr()
+                            .unwrap()
+                            .sum_all()
+                            .unwrap()
+                            .to_scalar::<f32>()
+                            .unwrap()
+                    })
+                    .unwrap_or(0.0)
+            })
+        };
+        for balance in [None, Some(0.8)] {
+            let (kl, train, to_prior) = match balance {
+                None => {
+                    let kl = gaussian_kl(&mu_q, &zeros, &mu_p, &zeros).unwrap();
+                    let to_prior = gaussian_kl(&mu_q.detach(), &zeros, &mu_p, &zeros).unwrap();
+                    (kl.clone(), kl, to_prior)
+                }
+                Some(a) => balanced_kl(&mu_q, &zeros, &mu_p, &zeros, a).unwrap(),
+            };
+            let v = f64::from(kl.to_scalar::<f32>().unwrap());
+            assert!((v - 0.5 * (0.25 + 0.0625 + 1.0)).abs() < 1e-6, "{v}");
+            for (free, value, q_moves) in [
+                (0.0, v, true),
+                (v / 2.0, v, true),
+                (2.0 * v, 2.0 * v, false),
+            ] {
+                let t = free_nats_floor(&kl, train.clone(), &to_prior, free).unwrap();
+                let got = f64::from(t.to_scalar::<f32>().unwrap());
+                assert!((got - value).abs() < 1e-6, "free {free}: {got} vs {value}");
+                let [gq, gp] = grad_norms(&t);
+                assert_eq!(gq > 1e-6, q_moves, "{balance:?} free {free}: recogniser");
+                assert!(
+                    gp > 1e-6,
+                    "{balance:?} free {free}: the prior must always move"
+                );
+            }
+            // Below the floor the prior gets the gradient it gets above it.
+            let below = free_nats_floor(&kl, train.clone(), &to_prior, 2.0 * v).unwrap();
+            let above = free_nats_floor(&kl, train.clone(), &to_prior, 0.0).unwrap();
+            let (gb, ga) = (grad_norms(&below)[1], grad_norms(&above)[1]);
+            assert!((gb - ga).abs() < 1e-6 * ga.max(1.0), "{gb} vs {ga}");
         }
     }
 

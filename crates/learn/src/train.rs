@@ -71,6 +71,8 @@ pub struct TrainConfig {
     /// `beta * max(KL, free_nats)` on the batch's mean KL, so plan recognition may carry up to
     /// this many nats about the window without penalty, which keeps a decoder that could act
     /// without the latent (e.g. one started from a GCBC, `init_decoder`) from collapsing it.
+    /// Below the floor only the recogniser's gradient stops: the plan proposal is still
+    /// fitted to the recogniser, since the policy draws its plans from it at test time.
     /// 0 (the default): the plain KL.
     pub free_nats: f64,
     /// Shortest relabeled window.
