@@ -61,7 +61,9 @@ install_model() { # run-folder model-subfolder destination
 # The Play-LMP's decoder starts from the shipped GCBC (models/train-lmp.toml `init_decoder`).
 # The shipped policies draw their actions with each logistic's scale a quarter of the learned
 # one (`belt policy configure`; training and the corrective rounds sample as learned):
-# 0.667 / 0.639 on the benchmark for the GCBC / Play-LMP against 0.639 / 0.603 (docs/policy.md).
+# 0.667 / 0.639 on the benchmark for the GCBC / Play-LMP as shipped on 2026-12-15, against
+# 0.639 / 0.603 drawing as learned; the Play-LMP retrained with its plan proposal learning
+# below the KL floor (2026-12-16): 0.594 (docs/policy.md).
 NOISE_SCALE=${NOISE_SCALE:-0.25}
 install_model out/train-gcbc policy models/policy-gcbc
 "$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
