@@ -454,18 +454,15 @@ fn blend_ratio(model: &TaskModel, data: &RolloutData) -> f64 {
         let (ep, info) = (&data.play.episodes[e], &data.infos[e]);
         let x0 = data.play.state(ep.start);
         let end = data.play.state(ep.end - 1);
-        // The outcome had the point moved, from a rollout's own movement when it did.
-        let moved = dist(x0, end) > 1e-6;
-        if !moved {
+        // Only rollouts that moved show both outcomes (staying at x0, or reaching `end`), and
+        // only those that moved far tell a blend from either.
+        let gap = dist(x0, end);
+        if gap < 0.2 {
             continue;
         }
         model
             .predict(x0, &info.goal, &info.z, info.horizon, &mut out)
             .unwrap();
-        let gap = dist(x0, end);
-        if gap < 0.2 {
-            continue;
-        }
         ratio += dist(&out, x0).min(dist(&out, end)) / gap;
         n += 1;
     }
