@@ -467,7 +467,12 @@ impl Model {
                 let (kl, kl_train, to_prior) = match balance {
                     None => {
                         let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
-                        let to_prior = gaussian_kl(&mu_q.detach(), &lv_q.detach(), &mu_p, &lv_p)?;
+                        // The prior's part is only read below a floor; without one, skip it.
+                        let to_prior = if free_nats > 0.0 {
+                            gaussian_kl(&mu_q.detach(), &lv_q.detach(), &mu_p, &lv_p)?
+                        } else {
+                            kl.clone()
+                        };
                         (kl.clone(), kl, to_prior)
                     }
                     Some(a) => balanced_kl(&mu_q, &lv_q, &mu_p, &lv_p, a)?,

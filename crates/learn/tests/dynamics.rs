@@ -375,13 +375,28 @@ fn candle_forward(dir: &Path, kind: DynamicsKind, x: &[f32], cond: &[f32]) -> Ve
     let y = h.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     // A mixture's output is K changes then K logits: take the most probable component's.
     let k = y.len() / (x.len() + 1);
+    // (A single change has k = 0 here, and the first and only change is taken.)
     let best = (0..k)
         .max_by(|&a, &b| y[k * x.len() + a].total_cmp(&y[k * x.len() + b]))
-        .filter(|_| k > 1)
         .unwrap_or(0);
     let y = &y[best * x.len()..];
     let (m, s) = (v("norm.delta_mean"), v("norm.delta_std"));
     (0..x.len()).map(|j| x[j] + m[j] + s[j] * y[j]).collect()
+}
+
+/// The task model's condition as its network sees it: the goal and latent normalised with the
+/// model folder's own statistics, then the duration over the toy's horizon scale (24).
+fn task_cond(dir: &Path, info: &RolloutInfo, steps: u32) -> Vec<f32> {
+    let map: HashMap<String, Tensor> =
+        candle_core::safetensors::load(dir.join(DynamicsKind::TaskModel.files().0), &Device::Cpu)
+            .unwrap();
+    let v = |n: &str| map[n].to_vec1::<f32>().unwrap();
+    let (sm, ss) = (v("norm.state_mean"), v("norm.state_std"));
+    let (zm, zs) = (v("norm.z_mean"), v("norm.z_std"));
+    let mut cond: Vec<f32> = (0..4).map(|j| (info.goal[j] - sm[j]) / ss[j]).collect();
+    cond.extend((0..2).map(|j| (info.z[j] - zm[j]) / zs[j]));
+    cond.push(steps as f32 / 24.0);
+    cond
 }
 
 fn assert_close(a: &[f32], b: &[f32]) {
@@ -398,12 +413,6 @@ fn plain_inference_equals_a_candle_forward() {
     let rep = train_task_model(&cfg(30), &d, &tmp.path().join("t"), go()).unwrap();
     let model = TaskModel::load(&rep.model_dir).unwrap();
     let data = RolloutData::load(&d).unwrap();
-    let map: HashMap<String, Tensor> = candle_core::safetensors::load(
-        rep.model_dir.join(DynamicsKind::TaskModel.files().0),
-        &Device::Cpu,
-    )
-    .unwrap();
-    let v = |n: &str| map[n].to_vec1::<f32>().unwrap();
     let mut out = [0f32; 4];
     for e in [0usize, 7, 33] {
         let (x, info) = (data.play.state(data.play.episodes[e].start), &data.infos[e]);
@@ -411,11 +420,7 @@ fn plain_inference_equals_a_candle_forward() {
             model
                 .predict(x, &info.goal, &info.z, steps, &mut out)
                 .unwrap();
-            let (sm, ss) = (v("norm.state_mean"), v("norm.state_std"));
-            let (zm, zs) = (v("norm.z_mean"), v("norm.z_std"));
-            let mut cond: Vec<f32> = (0..4).map(|j| (info.goal[j] - sm[j]) / ss[j]).collect();
-            cond.extend((0..2).map(|j| (info.z[j] - zm[j]) / zs[j]));
-            cond.push(steps as f32 / 24.0);
+            let cond = task_cond(&rep.model_dir, info, steps);
             let expected = candle_forward(&rep.model_dir, DynamicsKind::TaskModel, x, &cond);
             assert_close(&out, &expected);
         }
@@ -490,23 +495,13 @@ fn a_mixture_task_model_predicts_one_outcome_where_the_l2_model_blends_two() {
     assert!(b_l2 > 0.3, "L2 blend ratio {b_l2}");
     assert!(b_mix < 0.5 * b_l2, "mixture {b_mix} against L2 {b_l2}");
     // The plain-f32 prediction is the candle forward's most probable component.
-    let map: HashMap<String, Tensor> = candle_core::safetensors::load(
-        mix.model_dir.join(DynamicsKind::TaskModel.files().0),
-        &Device::Cpu,
-    )
-    .unwrap();
-    let v = |n: &str| map[n].to_vec1::<f32>().unwrap();
-    let (sm, ss) = (v("norm.state_mean"), v("norm.state_std"));
-    let (zm, zs) = (v("norm.z_mean"), v("norm.z_std"));
     let mut out = [0f32; 4];
     for e in [0usize, 5, 19] {
         let (x, info) = (data.play.state(data.play.episodes[e].start), &data.infos[e]);
         mix_model
             .predict(x, &info.goal, &info.z, info.horizon, &mut out)
             .unwrap();
-        let mut cond: Vec<f32> = (0..4).map(|j| (info.goal[j] - sm[j]) / ss[j]).collect();
-        cond.extend((0..2).map(|j| (info.z[j] - zm[j]) / zs[j]));
-        cond.push(info.horizon as f32 / 24.0);
+        let cond = task_cond(&mix.model_dir, info, info.horizon);
         let expected = candle_forward(&mix.model_dir, DynamicsKind::TaskModel, x, &cond);
         assert_close(&out, &expected);
     }
