@@ -283,10 +283,16 @@ pub struct ExecuteArgs {
     json: bool,
     /// Write every execution step by step into this JSON file, beside the plan's predicted
     /// node states: `{"state_names", "planned", "edge_ends", "executions": [{"success",
-    /// "tasks_done", "states"}]}` (`edge_ends[k]`: the step index of edge k's end state in
-    /// `states`, whose entry 0 is the start), to compare where the plan and the executions part.
+    /// "tasks_done", "edge_ends", "states"}]}` (`edge_ends[k]`: the step index of edge k's end
+    /// state in `states`, whose entry 0 is the start; the top-level one as planned, each
+    /// execution's as executed), to compare where the plan and the executions part.
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// Edge timing. 1 (the paper): each edge runs its planned duration, open loop. h > 1: an
+    /// edge whose goal would complete the chain's next task runs until the chain detector sees
+    /// that task done, for at most h times its duration; the other edges run their duration.
+    #[arg(long, default_value_t = 1)]
+    hold: u32,
 }
 
 /// Run `belt execute`.
@@ -307,9 +313,16 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     }
     let layout = layout_info();
     let policy = Policy::load_for_layout(&args.policy, &layout)?;
-    let traced = execute_traced(&plan.problem, &policy, &plan.edges, args.replays, args.seed)?;
-    // The step index of each edge's end state in an execution (entry 0 is the start).
-    let ends: Vec<usize> = plan
+    let traced = execute_traced(
+        &plan.problem,
+        &policy,
+        &plan.edges,
+        args.hold,
+        args.replays,
+        args.seed,
+    )?;
+    // The step index of each edge's end state as planned (entry 0 is the start).
+    let planned_ends: Vec<usize> = plan
         .edges
         .iter()
         .scan(0usize, |t, e| {
@@ -317,35 +330,39 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             Some(*t)
         })
         .collect();
-    if let (Some(dir), Some((_, traj))) = (&args.frames, traced.first()) {
+    if let (Some(dir), Some(first)) = (&args.frames, traced.first()) {
+        let traj = &first.states;
         let states: Vec<(usize, Vec<f64>)> = traj
             .iter()
             .enumerate()
-            .filter(|(i, _)| i % args.every == 0 || ends.contains(i) || *i + 1 == traj.len())
+            .filter(|(i, _)| {
+                i % args.every == 0 || first.edge_ends.contains(i) || *i + 1 == traj.len()
+            })
             .map(|(i, o)| (i, o.to_vec()))
             .collect();
         let n = draw_observations(dir, "exec", &states)?;
         eprintln!("{n} frames of the first execution in {}", dir.display());
     }
-    let verdicts: Vec<bool> = traced.iter().map(|(ok, _)| *ok).collect();
+    let verdicts: Vec<bool> = traced.iter().map(|x| x.success).collect();
     let ok = verdicts.iter().filter(|&&v| v).count();
     let detector = plan.problem.detector();
     let tasks_done: Vec<usize> = traced
         .iter()
-        .map(|(_, traj)| detector.tasks_done_whole(traj))
+        .map(|x| detector.tasks_done_whole(&x.states))
         .collect();
     if let Some(path) = &args.trace {
         let executions: Vec<serde_json::Value> = traced
             .iter()
             .zip(&tasks_done)
-            .map(|((ok, traj), done)| {
-                serde_json::json!({"success": ok, "tasks_done": done, "states": traj})
+            .map(|(x, done)| {
+                serde_json::json!({"success": x.success, "tasks_done": done,
+                    "edge_ends": x.edge_ends, "states": x.states})
             })
             .collect();
         write_json(
             path,
             &serde_json::json!({"state_names": layout.names, "planned": plan.states,
-                "edge_ends": ends, "executions": executions}),
+                "edge_ends": planned_ends, "executions": executions}),
         )?;
         eprintln!("{} executions traced -> {}", traced.len(), path.display());
     }
@@ -373,7 +390,8 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
-    /// `:tdc<d>`, `:l2`, `:uniform`), cem-sim, cem-task, lmp, chain-lmp.
+    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+hold<h>`), cem-sim,
+    /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
     #[arg(
         long,
         default_value = "belt-task,belt-sim,cem-sim,cem-task,lmp,chain-lmp"

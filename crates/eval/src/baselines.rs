@@ -133,6 +133,7 @@ fn run_goals(
                 let mut a = [0f64; OBS_DIM];
                 a.copy_from_slice(o.as_slice());
                 traj.push(a);
+                true
             })?;
             if !ok {
                 return Ok(None);

@@ -41,11 +41,18 @@ pub enum Method {
         /// [`PlannerConfig::goal_draws`] (name suffix `+draws<n>` when above 1).
         #[serde(default = "one")]
         goal_draws: u32,
+        /// How the found plan is executed: [`crate::planning::execute_traced`]'s `hold`
+        /// (name suffix `+hold<h>` when above 1; 1 is the paper's open-loop execution).
+        #[serde(default = "one")]
+        hold: u32,
     },
     /// CEM in task space with a propagator.
     Cem {
         /// Propagator.
         model: ModelKind,
+        /// As BELT's `hold` (name suffix `+hold<h>` when above 1).
+        #[serde(default = "one")]
+        hold: u32,
     },
     /// LMP given one goal state satisfying the chain.
     Lmp,
@@ -57,37 +64,53 @@ fn one() -> u32 {
     1
 }
 
+fn hold_suffix(hold: u32) -> String {
+    if hold > 1 {
+        format!("+hold{hold}")
+    } else {
+        String::new()
+    }
+}
+
 impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
     /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
-    /// [`PlannerConfig::progress_first`], and `+draws<n>`, its [`PlannerConfig::goal_draws`]),
-    /// `cem-sim`, `cem-task`, `lmp`, `chain-lmp`.
+    /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`], and
+    /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
+    /// `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>], \
-                       cem-sim, cem-task, lmp, chain-lmp",
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+hold<h>], \
+                       cem-sim|cem-task[+hold<h>], lmp, chain-lmp (n, h >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
-        let (mut progress_first, mut draws) = (false, None);
+        let (mut progress_first, mut draws, mut hold) = (false, None, None);
+        let count = |suffix: &str, name: &str| {
+            suffix
+                .strip_prefix(name)
+                .and_then(|n| n.parse::<u32>().ok())
+                .filter(|&n| n >= 1)
+        };
         for suffix in parts {
-            if !body.starts_with("belt-") {
+            let belt = body.starts_with("belt-");
+            if !belt && !body.starts_with("cem-") {
                 return Err(bad());
             }
-            match suffix {
-                "progress" if !progress_first => progress_first = true,
-                _ => match suffix
-                    .strip_prefix("draws")
-                    .and_then(|n| n.parse::<u32>().ok())
-                {
-                    Some(n) if n >= 1 && draws.is_none() => draws = Some(n),
-                    _ => return Err(bad()),
-                },
+            if suffix == "progress" && belt && !progress_first {
+                progress_first = true;
+            } else if let (Some(n), true, None) = (count(suffix, "draws"), belt, draws) {
+                draws = Some(n);
+            } else if let (Some(h), None) = (count(suffix, "hold"), hold) {
+                hold = Some(h);
+            } else {
+                return Err(bad());
             }
         }
         let goal_draws = draws.unwrap_or(1);
+        let hold = hold.unwrap_or(1);
         let (head, sel) = match body.split_once(':') {
             Some((h, sel)) => (h, Some(sel)),
             None => (body, None),
@@ -116,10 +139,12 @@ impl Method {
                         selector,
                         progress_first,
                         goal_draws,
+                        hold,
                     })
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
                     Ok(Self::Cem {
                         model: ModelKind::parse(m).map_err(|_| bad())?,
+                        hold,
                     })
                 } else {
                     Err(bad())
@@ -136,6 +161,7 @@ impl Method {
                 selector,
                 progress_first,
                 goal_draws,
+                hold,
             } => {
                 let sel = match selector {
                     SelectorKind::Tdc { d_cutoff } => format!("tdc{d_cutoff}"),
@@ -148,9 +174,13 @@ impl Method {
                 } else {
                     String::new()
                 };
-                format!("belt-{}:{sel}{progress}{draws}", model.name())
+                format!(
+                    "belt-{}:{sel}{progress}{draws}{}",
+                    model.name(),
+                    hold_suffix(*hold)
+                )
             }
-            Self::Cem { model } => format!("cem-{}", model.name()),
+            Self::Cem { model, hold } => format!("cem-{}{}", model.name(), hold_suffix(*hold)),
             Self::Lmp => "lmp".into(),
             Self::ChainLmp => "chain-lmp".into(),
         }
@@ -291,6 +321,7 @@ pub fn run_one(
             selector,
             progress_first,
             goal_draws,
+            hold,
         } => {
             let settings = PlanSettings {
                 model,
@@ -309,12 +340,12 @@ pub fn run_one(
             rec.cost = Some(plan.cost);
             rec.search_size = Some(plan.nodes);
             if plan.solved {
-                let v = execute(&problem, policy, &plan.edges, cfg.replays, seed)?;
+                let v = execute(&problem, policy, &plan.edges, hold, cfg.replays, seed)?;
                 rec.replays = v.len();
                 rec.successes = v.iter().filter(|&&b| b).count();
             }
         }
-        Method::Cem { model } => {
+        Method::Cem { model, hold } => {
             let t0 = std::time::Instant::now();
             let mut prop = models.propagator(model)?;
             let ccfg =
@@ -326,7 +357,7 @@ pub fn run_one(
             rec.cost = Some(out.cost);
             rec.search_size = Some(out.edges_rolled);
             if out.solved {
-                let v = execute(&problem, policy, &out.edges, cfg.replays, seed)?;
+                let v = execute(&problem, policy, &out.edges, hold, cfg.replays, seed)?;
                 rec.replays = v.len();
                 rec.successes = v.iter().filter(|&&b| b).count();
             }

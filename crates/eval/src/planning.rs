@@ -19,7 +19,8 @@ use std::sync::Arc;
 
 use belt_core::{
     Belt, Edge, NearestL2, NodeId, Observation as CoreObservation, PlanRng, PlanStatus,
-    PlannerConfig, Propagator, Selector, SelectorKind, TaskSampler, TdcCutoff, Uniform,
+    PlannerConfig, Propagator, Selector, SelectorKind, SuccessDetector, TaskSampler, TdcCutoff,
+    Uniform,
 };
 use belt_learn::{Actor, PlayData, Policy, RolloutData, Tdc};
 use belt_playground::detect::ChainDetector;
@@ -244,10 +245,13 @@ pub fn roll_policy(
     task: &PgTask,
     steps: u32,
     rng: &mut impl Rng,
-    each: impl FnMut(&Observation),
+    mut each: impl FnMut(&Observation),
 ) -> Result<bool> {
     let z = policy.z_from_noise(start, &task.goal, &task.noise)?;
-    run_policy(env, policy, start, &task.goal, &z, steps, rng, each)
+    run_policy(env, policy, start, &task.goal, &z, steps, rng, |o| {
+        each(o);
+        true
+    })
 }
 
 /// Edges by the simulator: the policy rolled out in MuJoCo from the parent's saved state.
@@ -552,45 +556,96 @@ pub fn plan_chain(
 
 /// Executes a sequence of `(task, steps)` edges with the policy in the simulator from the
 /// problem's start, `replays` times, each with its own random stream of `seed`; returns the
-/// chain detector's verdict on each execution's whole trajectory.
+/// chain detector's verdict on each execution's whole trajectory. `hold` times the edges
+/// ([`execute_traced`]); 1 is the paper's open-loop execution.
 pub fn execute(
     problem: &ChainProblem,
     policy: &Policy,
     edges: &[PlanEdge],
+    hold: u32,
     replays: usize,
     seed: u64,
 ) -> Result<Vec<bool>> {
-    Ok(execute_traced(problem, policy, edges, replays, seed)?
+    Ok(execute_traced(problem, policy, edges, hold, replays, seed)?
         .into_iter()
-        .map(|(ok, _)| ok)
+        .map(|x| x.success)
         .collect())
+}
+
+/// One execution of a plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Executed {
+    /// The chain detector's verdict on the whole trajectory.
+    pub success: bool,
+    /// The trajectory, root first.
+    pub states: Vec<[f64; OBS_DIM]>,
+    /// The index in `states` of each executed edge's end state (fewer than the plan's edges
+    /// when the simulation became unstable).
+    pub edge_ends: Vec<usize>,
 }
 
 /// [`execute`], also returning each execution's trajectory (root first; an execution that
 /// made the simulation unstable stops there and fails).
+///
+/// With `hold` 1 each edge runs for its planned duration, open loop, as in the paper. With
+/// `hold` h > 1 an edge whose goal would complete the chain's next task (the chain detector fed
+/// the goal after the states so far) runs until the detector sees that task done, for at most
+/// h times its duration, and the next edge starts there; every other edge runs its duration.
+/// The plan is unchanged: its goals, latents and order.
 pub fn execute_traced(
     problem: &ChainProblem,
     policy: &Policy,
     edges: &[PlanEdge],
+    hold: u32,
     replays: usize,
     seed: u64,
-) -> Result<Vec<(bool, Vec<[f64; OBS_DIM]>)>> {
+) -> Result<Vec<Executed>> {
+    if hold == 0 {
+        return Err(EvalError::Parameter {
+            name: "hold",
+            value: "0".into(),
+            accepted: "an integer >= 1 (1: each edge runs its planned duration)",
+        });
+    }
     replay(problem, replays, seed, |env, detector, rng| {
         let root = problem.reset(env)?;
         let mut traj = vec![root.obs];
+        let mut progress = detector.start(&root.obs);
+        let mut edge_ends = Vec::with_capacity(edges.len());
         for e in edges {
             let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
-            let ok = run_policy(env, policy, &start, &e.task.goal, &e.z, e.steps, rng, |o| {
+            let before = progress.next;
+            let aims = hold > 1 && {
+                let mut goal = [0f64; OBS_DIM];
+                for (g, &v) in goal.iter_mut().zip(&e.task.goal) {
+                    *g = f64::from(v);
+                }
+                detector.advance(&progress, &last, &[goal]).next > before
+            };
+            let steps = if aims { e.steps * hold } else { e.steps };
+            let ok = run_policy(env, policy, &start, &e.task.goal, &e.z, steps, rng, |o| {
                 let mut a = [0f64; OBS_DIM];
                 a.copy_from_slice(o.as_slice());
+                let prev = traj.last().copied().unwrap_or(a);
+                progress = detector.advance(&progress, &prev, &[a]);
                 traj.push(a);
+                !(aims && progress.next > before)
             })?;
             if !ok {
-                return Ok((false, traj));
+                return Ok(Executed {
+                    success: false,
+                    states: traj,
+                    edge_ends,
+                });
             }
+            edge_ends.push(traj.len() - 1);
         }
-        Ok((detector.check_whole(&traj), traj))
+        Ok(Executed {
+            success: detector.check_whole(&traj),
+            states: traj,
+            edge_ends,
+        })
     })
 }
 
@@ -613,7 +668,9 @@ pub fn replay<T>(
         .collect()
 }
 
-/// The policy's control loop: `steps` actions towards `goal` with latent `z`.
+/// The policy's control loop: `steps` actions towards `goal` with latent `z`, calling `each`
+/// with every observation; it stops early once `each` returns `false` (still `Ok(true)`: the
+/// loop ended as asked). An unstable simulation ends it with `Ok(false)`.
 #[allow(clippy::too_many_arguments)]
 pub fn run_policy(
     env: &mut Playground,
@@ -623,7 +680,7 @@ pub fn run_policy(
     z: &[f32],
     steps: u32,
     rng: &mut impl Rng,
-    mut each: impl FnMut(&Observation),
+    mut each: impl FnMut(&Observation) -> bool,
 ) -> Result<bool> {
     let mut obs: Vec<f32> = start.to_vec();
     let mut stepper = PolicyStepper::new(policy, Actor::new());
@@ -634,7 +691,9 @@ pub fn run_policy(
         for (d, &s) in obs.iter_mut().zip(next.as_slice()) {
             *d = s as f32;
         }
-        each(&next);
+        if !each(&next) {
+            break;
+        }
     }
     Ok(true)
 }

@@ -10,7 +10,8 @@ use belt_eval::baselines::{CemConfig, cem, scripted_goals};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
-    ChainProblem, GoalBank, ModelKind, Models, PlanSettings, SimPropagator, execute, plan_chain,
+    ChainProblem, GoalBank, ModelKind, Models, PgTask, PlanEdge, PlanSettings, SimPropagator,
+    execute, execute_traced, plan_chain,
 };
 use belt_eval::report::report;
 use belt_learn::{Policy, Tdc};
@@ -59,8 +60,8 @@ fn sim_plans_are_deterministic_and_execute_from_the_start() {
     assert_eq!(a.states.len(), a.edges.len() + 1);
     let cost: u64 = a.edges.iter().map(|e| u64::from(e.steps)).sum();
     assert_eq!(cost, a.cost);
-    let v1 = execute(&problem, &m.policy, &a.edges, 2, 9).unwrap();
-    let v2 = execute(&problem, &m.policy, &a.edges, 2, 9).unwrap();
+    let v1 = execute(&problem, &m.policy, &a.edges, 1, 2, 9).unwrap();
+    let v2 = execute(&problem, &m.policy, &a.edges, 1, 2, 9).unwrap();
     assert_eq!(v1, v2);
     assert_eq!(v1.len(), 2);
 }
@@ -89,6 +90,65 @@ fn scripted_goals_complete_the_chain_and_cem_spends_its_budget() {
 }
 
 #[test]
+fn holding_an_edge_runs_it_until_its_task_is_done_or_its_time_is_up() {
+    let dir = models_dir();
+    let policy =
+        Policy::load_for_layout(dir.join("policy-gcbc"), &layout_info()).expect("policy-gcbc");
+    let problem = ChainProblem::new(vec![Task::OpenDrawer, Task::CloseDrawer], 1).unwrap();
+    let sg = scripted_goals(&problem, 1, 5)
+        .unwrap()
+        .expect("the skills do this chain");
+    let start: Vec<f32> = {
+        let mut env = belt_playground::Playground::new().unwrap();
+        let root = problem.reset(&mut env).unwrap();
+        root.obs.iter().map(|&v| v as f32).collect()
+    };
+    let edge = |goal: &[f32], steps| PlanEdge {
+        task: PgTask {
+            goal: goal.to_vec(),
+            noise: Vec::new(),
+        },
+        steps,
+        z: Vec::new(),
+    };
+    // A transit edge back to the start (it completes no task), then one edge per subtask goal.
+    let edges = [
+        edge(&start, 8),
+        edge(&sg.goals[0], 40),
+        edge(&sg.goals[1], 40),
+    ];
+    let open = execute_traced(&problem, &policy, &edges, 1, 3, 2).unwrap();
+    for x in &open {
+        assert_eq!(x.edge_ends, [8, 48, 88]);
+        assert_eq!(x.states.len(), 89);
+    }
+    let detector = problem.detector();
+    let held = execute_traced(&problem, &policy, &edges, 4, 3, 2).unwrap();
+    for x in &held {
+        // The transit edge keeps its duration; each subtask's edge ends the step its task is
+        // seen done, or after 4 times its duration with the task still undone.
+        assert_eq!(x.edge_ends[0], 8);
+        let mut from = 8;
+        for (k, &end) in x.edge_ends.iter().enumerate().skip(1) {
+            let done = detector.tasks_done_whole(&x.states[..=end]);
+            let before = detector.tasks_done_whole(&x.states[..end]);
+            if detector.tasks_done_whole(&x.states[..=from]) + 1 != k {
+                // The previous subtask is undone: this goal does not complete the next task.
+                assert_eq!(end - from, 40);
+            } else if end - from < 160 {
+                assert_eq!((before, done), (k - 1, k), "edge {k} ended at {end} undone");
+            } else {
+                assert_eq!(end - from, 160);
+                assert!(done < k, "edge {k} ran on past its task");
+            }
+            from = end;
+        }
+        assert_eq!(x.success, detector.check_whole(&x.states));
+    }
+    assert!(execute_traced(&problem, &policy, &edges, 0, 1, 2).is_err());
+}
+
+#[test]
 fn method_names_round_trip_and_bad_ones_are_refused() {
     for s in [
         "belt-sim:tdc64",
@@ -97,6 +157,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task:tdc64+progress",
         "belt-task:tdc64+progress+draws16",
         "belt-sim:l2+draws4",
+        "belt-task:tdc64+progress+hold3",
+        "cem-task+hold2",
         "cem-sim",
         "cem-task",
         "lmp",
@@ -122,6 +184,10 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task+draws1+draws4",
         "belt-task+progress+progress",
         "cem-sim+draws4",
+        "belt-task+hold0",
+        "belt-task+hold2+hold3",
+        "lmp+hold2",
+        "chain-lmp+hold2",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
         assert!(e.contains("belt-sim"), "{bad}: {e}");
