@@ -13,7 +13,7 @@
 use belt_core::{PlanRng, Propagator, SuccessDetector};
 use belt_learn::Policy;
 use belt_playground::Playground;
-use belt_playground::detect::{detect, goal_index};
+use belt_playground::detect::{ChainDetector, detect, goal_index};
 use belt_playground::layout::OBS_DIM;
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill};
 use rand::{Rng, SeedableRng};
@@ -21,7 +21,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::planning::{ChainProblem, GoalBank, PgState, PgTask, PlanEdge, replay, run_policy};
+use crate::planning::{
+    ChainProblem, GoalBank, PgState, PgTask, PlanEdge, aims_at_next_task, replay, run_policy, track,
+};
 use crate::{EvalError, Result};
 
 /// Subtask goals of a chain from a scripted execution.
@@ -85,6 +87,15 @@ pub struct GoalRunConfig {
     pub replan_every: usize,
     /// Scripted executions tried to obtain the goals.
     pub goal_tries: usize,
+    /// 1: each goal runs its steps. Above 1 (the Chain-LMP oracle only): a goal that would
+    /// complete the chain's next task runs until the detector sees that task done, for at most
+    /// `hold` times its steps.
+    #[serde(default = "one")]
+    pub hold: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Default for GoalRunConfig {
@@ -93,6 +104,7 @@ impl Default for GoalRunConfig {
             min_steps: 96,
             replan_every: 32,
             goal_tries: 5,
+            hold: 1,
         }
     }
 }
@@ -107,38 +119,48 @@ pub struct BaselineOutcome {
 }
 
 /// Runs the policy towards each of `goals` in turn (`steps[i]` steps for goal `i`), redrawing
-/// the latent every `replan_every` steps; the whole trajectory, root first.
+/// the latent every `replan_every` steps; the whole trajectory, root first. With `hold` above
+/// 1, a goal that would complete the chain's next task is held until the detector sees that
+/// task done, for at most `hold` times its steps (as [`crate::planning::execute_traced`]).
 fn run_goals(
     env: &mut Playground,
     problem: &ChainProblem,
+    detector: &ChainDetector,
     policy: &Policy,
     goals: &[(Vec<f32>, usize)],
-    replan_every: usize,
+    cfg: &GoalRunConfig,
     rng: &mut ChaCha8Rng,
 ) -> Result<Option<Vec<[f64; OBS_DIM]>>> {
     let root = problem.reset(env)?;
     let mut traj = vec![root.obs];
+    let mut progress = detector.start(&root.obs);
     for (goal, steps) in goals {
-        let mut left = *steps;
+        let before = progress.next;
+        let last = traj.last().copied().unwrap_or(root.obs);
+        let aims = cfg.hold > 1 && aims_at_next_task(detector, &progress, &last, goal);
+        let mut left = if aims { steps * cfg.hold } else { *steps };
         while left > 0 {
-            let chunk = if replan_every == 0 {
+            let chunk = if cfg.replan_every == 0 {
                 left
             } else {
-                left.min(replan_every)
+                left.min(cfg.replan_every)
             };
             let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
             let z = policy.sample_z(&start, goal, rng)?;
+            let mut played = 0;
             let ok = run_policy(env, policy, &start, goal, &z, chunk as u32, rng, |o| {
-                let mut a = [0f64; OBS_DIM];
-                a.copy_from_slice(o.as_slice());
-                traj.push(a);
-                true
+                played += 1;
+                let done = track(detector, &mut progress, &mut traj, o);
+                !(aims && done > before)
             })?;
             if !ok {
                 return Ok(None);
             }
-            left -= chunk;
+            left -= played;
+            if aims && progress.next > before {
+                break;
+            }
         }
     }
     Ok(Some(traj))
@@ -153,10 +175,8 @@ fn replay_goals(
     seed: u64,
 ) -> Result<Vec<bool>> {
     replay(problem, replays, seed, |env, detector, rng| {
-        Ok(
-            run_goals(env, problem, policy, goals, cfg.replan_every, rng)?
-                .is_some_and(|t| detector.check_whole(&t)),
-        )
+        Ok(run_goals(env, problem, detector, policy, goals, cfg, rng)?
+            .is_some_and(|t| detector.check_whole(&t)))
     })
 }
 
@@ -217,9 +237,14 @@ pub fn single_goal_lmp(
     }
     let steps: usize = sg.steps.iter().map(|&s| s.max(cfg.min_steps)).sum();
     let goals = vec![(last.clone(), steps)];
+    // Its one goal completes every task: it runs its steps (holding it would end at the first).
+    let open = GoalRunConfig {
+        hold: 1,
+        ..*cfg
+    };
     Ok(BaselineOutcome {
         applicable: true,
-        replays: replay_goals(problem, policy, &goals, cfg, replays, seed)?,
+        replays: replay_goals(problem, policy, &goals, &open, replays, seed)?,
     })
 }
 

@@ -57,7 +57,11 @@ pub enum Method {
     /// LMP given one goal state satisfying the chain.
     Lmp,
     /// The Chain-LMP oracle.
-    ChainLmp,
+    ChainLmp {
+        /// As BELT's `hold` (name suffix `+hold<h>` when above 1).
+        #[serde(default = "one")]
+        hold: u32,
+    },
 }
 
 fn one() -> u32 {
@@ -83,7 +87,7 @@ impl Method {
             name: "method",
             value: s.to_string(),
             accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+hold<h>], \
-                       cem-sim|cem-task[+hold<h>], lmp, chain-lmp (n, h >= 1)",
+                       cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
@@ -96,7 +100,7 @@ impl Method {
         };
         for suffix in parts {
             let belt = body.starts_with("belt-");
-            if !belt && !body.starts_with("cem-") {
+            if !belt && !body.starts_with("cem-") && body != "chain-lmp" {
                 return Err(bad());
             }
             if suffix == "progress" && belt && !progress_first {
@@ -131,7 +135,7 @@ impl Method {
         };
         match head {
             "lmp" if sel.is_none() => Ok(Self::Lmp),
-            "chain-lmp" if sel.is_none() => Ok(Self::ChainLmp),
+            "chain-lmp" if sel.is_none() => Ok(Self::ChainLmp { hold }),
             _ => {
                 if let Some(m) = head.strip_prefix("belt-") {
                     Ok(Self::Belt {
@@ -182,7 +186,7 @@ impl Method {
             }
             Self::Cem { model, hold } => format!("cem-{}{}", model.name(), hold_suffix(*hold)),
             Self::Lmp => "lmp".into(),
-            Self::ChainLmp => "chain-lmp".into(),
+            Self::ChainLmp { hold } => format!("chain-lmp{}", hold_suffix(*hold)),
         }
     }
 }
@@ -362,11 +366,15 @@ pub fn run_one(
                 rec.successes = v.iter().filter(|&&b| b).count();
             }
         }
-        Method::Lmp | Method::ChainLmp => {
-            let out = if *method == Method::Lmp {
-                single_goal_lmp(&problem, policy, &cfg.goal_run, cfg.replays, seed)?
+        Method::Lmp | Method::ChainLmp { .. } => {
+            let out = if let Method::ChainLmp { hold } = *method {
+                let run = GoalRunConfig {
+                    hold: hold as usize,
+                    ..cfg.goal_run
+                };
+                chain_lmp(&problem, policy, &run, cfg.replays, seed)?
             } else {
-                chain_lmp(&problem, policy, &cfg.goal_run, cfg.replays, seed)?
+                single_goal_lmp(&problem, policy, &cfg.goal_run, cfg.replays, seed)?
             };
             rec.applicable = out.applicable;
             rec.replays = out.replays.len();

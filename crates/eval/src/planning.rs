@@ -23,7 +23,7 @@ use belt_core::{
     Uniform,
 };
 use belt_learn::{Actor, PlayData, Policy, RolloutData, Tdc};
-use belt_playground::detect::ChainDetector;
+use belt_playground::detect::{ChainDetector, ChainProgress};
 use belt_playground::layout::{OBS_DIM, Observation};
 use belt_playground::skills::start_pose_for;
 use belt_playground::symbolic::{self, SymState};
@@ -616,21 +616,11 @@ pub fn execute_traced(
             let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
             let before = progress.next;
-            let aims = hold > 1 && {
-                let mut goal = [0f64; OBS_DIM];
-                for (g, &v) in goal.iter_mut().zip(&e.task.goal) {
-                    *g = f64::from(v);
-                }
-                detector.advance(&progress, &last, &[goal]).next > before
-            };
+            let aims = hold > 1 && aims_at_next_task(detector, &progress, &last, &e.task.goal);
             let steps = if aims { e.steps * hold } else { e.steps };
             let ok = run_policy(env, policy, &start, &e.task.goal, &e.z, steps, rng, |o| {
-                let mut a = [0f64; OBS_DIM];
-                a.copy_from_slice(o.as_slice());
-                let prev = traj.last().copied().unwrap_or(a);
-                progress = detector.advance(&progress, &prev, &[a]);
-                traj.push(a);
-                !(aims && progress.next > before)
+                let a = track(detector, &mut progress, &mut traj, o);
+                !(aims && a > before)
             })?;
             if !ok {
                 return Ok(Executed {
@@ -647,6 +637,37 @@ pub fn execute_traced(
             edge_ends,
         })
     })
+}
+
+/// Whether `goal` would complete the chain's next task: the detector fed the goal after `last`
+/// (the state the edge starts from) at `progress`.
+pub fn aims_at_next_task(
+    detector: &ChainDetector,
+    progress: &ChainProgress,
+    last: &[f64; OBS_DIM],
+    goal: &[f32],
+) -> bool {
+    let mut g = [0f64; OBS_DIM];
+    for (d, &v) in g.iter_mut().zip(goal) {
+        *d = f64::from(v);
+    }
+    detector.advance(progress, last, &[g]).next > progress.next
+}
+
+/// Appends an observation to an executed trajectory and feeds it to the chain detector;
+/// returns the number of chain tasks done.
+pub fn track(
+    detector: &ChainDetector,
+    progress: &mut ChainProgress,
+    traj: &mut Vec<[f64; OBS_DIM]>,
+    o: &Observation,
+) -> usize {
+    let mut a = [0f64; OBS_DIM];
+    a.copy_from_slice(o.as_slice());
+    let prev = traj.last().copied().unwrap_or(a);
+    *progress = detector.advance(progress, &prev, &[a]);
+    traj.push(a);
+    progress.next
 }
 
 /// Runs `one` for each of `replays` executions of `problem`, each with a fresh scene (reset by

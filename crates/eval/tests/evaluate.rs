@@ -159,6 +159,7 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-sim:l2+draws4",
         "belt-task:tdc64+progress+hold3",
         "cem-task+hold2",
+        "chain-lmp+hold3",
         "cem-sim",
         "cem-task",
         "lmp",
@@ -187,7 +188,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task+hold0",
         "belt-task+hold2+hold3",
         "lmp+hold2",
-        "chain-lmp+hold2",
+        "chain-lmp+progress",
+        "chain-lmp+draws2",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
         assert!(e.contains("belt-sim"), "{bad}: {e}");
