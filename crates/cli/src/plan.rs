@@ -110,12 +110,20 @@ pub struct GoalsArgs {
     /// Output JSON file.
     #[arg(long, default_value = "models/goals.json")]
     out: PathBuf,
+    /// Draw from the task completions only (not in the paper): in every rollout, the state at
+    /// which each task's detector fires on it, so each goal shows one task just done.
+    #[arg(long)]
+    completions: bool,
 }
 
 /// Run `belt goals`.
 pub fn goals(args: &GoalsArgs) -> Result<()> {
-    let bank = GoalBank::draw(&args.data, args.count, args.seed)
-        .with_context(|| format!("drawing goal samples from {}", args.data.display()))?;
+    let bank = if args.completions {
+        GoalBank::draw_completions(&args.data, args.count, args.seed)
+    } else {
+        GoalBank::draw(&args.data, args.count, args.seed)
+    }
+    .with_context(|| format!("drawing goal samples from {}", args.data.display()))?;
     bank.save(&args.out)?;
     println!(
         "{} goal samples from {} -> {}",
@@ -151,6 +159,11 @@ pub struct PlanArgs {
     /// draw takes the nearest node. 1 (the default) expands towards every goal drawn.
     #[arg(long, default_value_t = 1)]
     goal_draws: u32,
+    /// Composed tasks (not in the paper): each edge's goal keeps the objects of the edge's
+    /// start but one that the drawn goal has elsewhere, taken from the goal with its gripper,
+    /// so every edge asks the policy to move one object (docs/results.md).
+    #[arg(long)]
+    compose: bool,
     #[command(flatten)]
     planner: PlannerArgs,
     #[command(flatten)]
@@ -211,6 +224,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
             ..args.planner.config()
         },
         seed: args.seed,
+        compose: args.compose,
     };
     let out = plan_chain(&problem, &models, &settings)?;
     if let Some(path) = &args.out {
@@ -390,7 +404,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
-    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+hold<h>`), cem-sim,
+    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+compose`, `+hold<h>`), cem-sim,
     /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
     #[arg(
         long,

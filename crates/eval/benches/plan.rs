@@ -51,6 +51,7 @@ fn bench(c: &mut Criterion) {
         let settings = PlanSettings {
             model,
             selector: SelectorKind::Tdc { d_cutoff: 64.0 },
+            compose: false,
             planner: PlannerConfig {
                 samples,
                 ..PlannerConfig::default()

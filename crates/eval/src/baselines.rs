@@ -238,10 +238,7 @@ pub fn single_goal_lmp(
     let steps: usize = sg.steps.iter().map(|&s| s.max(cfg.min_steps)).sum();
     let goals = vec![(last.clone(), steps)];
     // Its one goal completes every task: it runs its steps (holding it would end at the first).
-    let open = GoalRunConfig {
-        hold: 1,
-        ..*cfg
-    };
+    let open = GoalRunConfig { hold: 1, ..*cfg };
     Ok(BaselineOutcome {
         applicable: true,
         replays: replay_goals(problem, policy, &goals, &open, replays, seed)?,
@@ -410,6 +407,7 @@ pub fn cem(
             task: task.clone(),
             steps: *steps,
             z,
+            object: None,
         })
         .collect();
     Ok(CemOutcome {
@@ -452,7 +450,14 @@ fn draw_stage(
             let goal = bank.goals[rng.random_range(0..bank.goals.len())].clone();
             let noise = (0..zdim).map(|_| normal(rng)).collect();
             let steps = cfg.durations[rng.random_range(0..cfg.durations.len())];
-            (PgTask { goal, noise }, steps)
+            (
+                PgTask {
+                    goal,
+                    noise,
+                    compose: None,
+                },
+                steps,
+            )
         }
         Some(d) => {
             let goal = d
@@ -477,7 +482,14 @@ fn draw_stage(
                     break;
                 }
             }
-            (PgTask { goal, noise }, cfg.durations[k])
+            (
+                PgTask {
+                    goal,
+                    noise,
+                    compose: None,
+                },
+                cfg.durations[k],
+            )
         }
     }
 }

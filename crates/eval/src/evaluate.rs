@@ -41,6 +41,9 @@ pub enum Method {
         /// [`PlannerConfig::goal_draws`] (name suffix `+draws<n>` when above 1).
         #[serde(default = "one")]
         goal_draws: u32,
+        /// [`PlanSettings::compose`] (name suffix `+compose`).
+        #[serde(default)]
+        compose: bool,
         /// How the found plan is executed: [`crate::planning::execute_traced`]'s `hold`
         /// (name suffix `+hold<h>` when above 1; 1 is the paper's open-loop execution).
         #[serde(default = "one")]
@@ -79,19 +82,20 @@ fn hold_suffix(hold: u32) -> String {
 impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
     /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
-    /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`], and
-    /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
+    /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
+    /// `+compose`, [`PlanSettings::compose`], and `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
     /// `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+hold<h>], \
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+compose][+hold<h>], \
                        cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
         let (mut progress_first, mut draws, mut hold) = (false, None, None);
+        let mut compose = false;
         let count = |suffix: &str, name: &str| {
             suffix
                 .strip_prefix(name)
@@ -105,6 +109,8 @@ impl Method {
             }
             if suffix == "progress" && belt && !progress_first {
                 progress_first = true;
+            } else if suffix == "compose" && belt && !compose {
+                compose = true;
             } else if let (Some(n), true, None) = (count(suffix, "draws"), belt, draws) {
                 draws = Some(n);
             } else if let (Some(h), None) = (count(suffix, "hold"), hold) {
@@ -143,6 +149,7 @@ impl Method {
                         selector,
                         progress_first,
                         goal_draws,
+                        compose,
                         hold,
                     })
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
@@ -165,6 +172,7 @@ impl Method {
                 selector,
                 progress_first,
                 goal_draws,
+                compose,
                 hold,
             } => {
                 let sel = match selector {
@@ -178,8 +186,9 @@ impl Method {
                 } else {
                     String::new()
                 };
+                let compose = if *compose { "+compose" } else { "" };
                 format!(
-                    "belt-{}:{sel}{progress}{draws}{}",
+                    "belt-{}:{sel}{progress}{draws}{compose}{}",
                     model.name(),
                     hold_suffix(*hold)
                 )
@@ -325,11 +334,13 @@ pub fn run_one(
             selector,
             progress_first,
             goal_draws,
+            compose,
             hold,
         } => {
             let settings = PlanSettings {
                 model,
                 selector,
+                compose,
                 planner: PlannerConfig {
                     progress_first,
                     goal_draws,

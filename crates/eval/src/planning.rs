@@ -18,13 +18,13 @@ use std::path::Path;
 use std::sync::Arc;
 
 use belt_core::{
-    Belt, Edge, NearestL2, NodeId, Observation as CoreObservation, PlanRng, PlanStatus,
+    Belt, BoxError, Edge, NearestL2, NodeId, Observation as CoreObservation, PlanRng, PlanStatus,
     PlannerConfig, Propagator, Selector, SelectorKind, SuccessDetector, TaskSampler, TdcCutoff,
     Uniform,
 };
 use belt_learn::{Actor, PlayData, Policy, RolloutData, Tdc};
-use belt_playground::detect::{ChainDetector, ChainProgress};
-use belt_playground::layout::{OBS_DIM, Observation};
+use belt_playground::detect::{ChainDetector, ChainProgress, Thresholds, completion_index};
+use belt_playground::layout::{OBS_DIM, Observation, idx};
 use belt_playground::skills::start_pose_for;
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
@@ -102,6 +102,102 @@ pub struct PgTask {
     pub goal: Vec<f32>,
     /// Standard-normal noise of the latent plan (the policy's latent size; empty for GCBC).
     pub noise: Vec<f32>,
+    /// A composed task ([`PgTask::composed`], not in the paper): which of the objects that
+    /// the goal has elsewhere than the edge's start the edge is to move (this number modulo
+    /// their count). `None`: the goal as drawn (the paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compose: Option<u32>,
+}
+
+/// The objects of the scene as ranges of the observation, for [`PgTask::composed`]: drawer,
+/// sliding door, the three buttons with their lights, the block.
+const OBJECTS: [&[usize]; 6] = [
+    &[idx::DRAWER],
+    &[idx::DOOR],
+    &[idx::BUTTONS, idx::LIGHTS],
+    &[idx::BUTTONS + 1, idx::LIGHTS + 1],
+    &[idx::BUTTONS + 2, idx::LIGHTS + 2],
+    &[
+        idx::BLOCK_POS,
+        idx::BLOCK_POS + 1,
+        idx::BLOCK_POS + 2,
+        idx::BLOCK_ROT6,
+        idx::BLOCK_ROT6 + 1,
+        idx::BLOCK_ROT6 + 2,
+        idx::BLOCK_ROT6 + 3,
+        idx::BLOCK_ROT6 + 4,
+        idx::BLOCK_ROT6 + 5,
+    ],
+];
+
+/// How far an object's entries must differ for it to count as elsewhere (m for positions, the
+/// unit for lights and rotation entries; a button's depth alone never differs by this).
+const OBJECT_MOVED: f32 = 0.03;
+
+impl PgTask {
+    /// The task with the goal this edge gives the policy from `start`. A composed task keeps
+    /// `start`'s objects except one that the drawn goal has elsewhere (chosen by `compose`
+    /// among those: [`PgTask::object`]), which it takes from the goal with the goal's gripper;
+    /// so each edge asks the policy for one object's change, as a subtask goal does. Where the
+    /// goal has every object where `start` has it, the edge moves the gripper only.
+    /// Uncomposed tasks are returned as they are.
+    pub fn composed(&self, start: &[f32]) -> PgTask {
+        if self.compose.is_none() {
+            return self.clone();
+        }
+        self.with_object(start, self.object(start))
+    }
+
+    /// The object (an index into the scene's objects: drawer, door, red, green and blue
+    /// button, block) a composed task moves from `start`; `None` for an uncomposed task or
+    /// where the goal has every object where `start` has it.
+    pub fn object(&self, start: &[f32]) -> Option<usize> {
+        let pick = self.compose? as usize;
+        let moved: Vec<usize> = (0..OBJECTS.len())
+            .filter(|&k| {
+                OBJECTS[k].iter().any(|&i| {
+                    let (g, s) = (self.goal.get(i), start.get(i));
+                    (g.copied().unwrap_or(0.0) - s.copied().unwrap_or(0.0)).abs() > OBJECT_MOVED
+                })
+            })
+            .collect();
+        (!moved.is_empty()).then(|| moved[pick % moved.len()])
+    }
+
+    /// The task composed at `start` with a given object (as [`PgTask::composed`] would with
+    /// that choice): `start` with the goal's gripper and, if any, the goal's `object`.
+    pub fn with_object(&self, start: &[f32], object: Option<usize>) -> PgTask {
+        let mut goal = start.to_vec();
+        goal.resize(self.goal.len(), 0.0);
+        let taken = object.map_or(&[][..], |k| OBJECTS.get(k).copied().unwrap_or(&[]));
+        for i in (idx::EE_POS..=idx::GRIPPER_OPENING).chain(taken.iter().copied()) {
+            goal[i] = self.goal[i];
+        }
+        PgTask {
+            goal,
+            noise: self.noise.clone(),
+            compose: None,
+        }
+    }
+}
+
+/// A propagator whose tasks are [`PgTask::composed`] at each edge's start before `inner` runs
+/// them.
+pub struct ComposingPropagator {
+    inner: Box<dyn Propagator<PgState, PgTask>>,
+}
+
+impl Propagator<PgState, PgTask> for ComposingPropagator {
+    fn propagate(
+        &mut self,
+        from: &PgState,
+        task: &PgTask,
+        steps: u32,
+        rng: &mut PlanRng,
+    ) -> std::result::Result<Edge<PgState>, BoxError> {
+        self.inner
+            .propagate(from, &task.composed(&from.obs32), steps, rng)
+    }
 }
 
 /// BELT's goal samples: observations drawn from D_π (the policy's own rollouts), as the paper's
@@ -116,11 +212,27 @@ pub struct GoalBank {
     pub seed: u64,
     /// The goal observations.
     pub goals: Vec<Vec<f32>>,
+    /// Whether the samples were drawn from task completions only
+    /// ([`GoalBank::draw_completions`]; written only when true).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub completions: bool,
 }
 
 impl GoalBank {
     /// Draws `count` states uniformly from the rows of a D_π folder (or of play data).
     pub fn draw(dir: &Path, count: usize, seed: u64) -> Result<Self> {
+        Self::draw_from(dir, count, seed, false)
+    }
+
+    /// Draws `count` states uniformly from the task completions of a D_π folder (not in the
+    /// paper): in every rollout (episode), the state at which each task's detector fires on
+    /// the rollout from its start, so a goal shows one task just done with the gripper where
+    /// it did it, as a subtask goal of a scripted execution does.
+    pub fn draw_completions(dir: &Path, count: usize, seed: u64) -> Result<Self> {
+        Self::draw_from(dir, count, seed, true)
+    }
+
+    fn draw_from(dir: &Path, count: usize, seed: u64, completions: bool) -> Result<Self> {
         if count == 0 {
             return Err(EvalError::Parameter {
                 name: "count",
@@ -149,14 +261,29 @@ impl GoalBank {
             });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let goals = (0..count)
-            .map(|_| play.state(rng.random_range(0..rows)).to_vec())
-            .collect();
+        let goals = if completions {
+            let rows = completion_rows(&play);
+            if rows.is_empty() {
+                return Err(EvalError::Parameter {
+                    name: "data",
+                    value: dir.display().to_string(),
+                    accepted: "rollouts of which at least one completes a task",
+                });
+            }
+            (0..count)
+                .map(|_| play.state(rows[rng.random_range(0..rows.len())]).to_vec())
+                .collect()
+        } else {
+            (0..count)
+                .map(|_| play.state(rng.random_range(0..rows)).to_vec())
+                .collect()
+        };
         Ok(Self {
             layout_hash: play.sidecar.meta.layout.hash.clone(),
             source: dir.display().to_string(),
             seed,
             goals,
+            completions,
         })
     }
 
@@ -200,17 +327,53 @@ impl GoalBank {
     }
 }
 
-/// Samples BELT tasks: a goal from the bank, fresh latent noise.
+/// The rows at which a task completes on its episode from the episode's first state, every
+/// (episode, task) once, in episode and [`Task::ALL`] order.
+fn completion_rows(play: &PlayData) -> Vec<usize> {
+    let th = Thresholds::default();
+    let mut rows = Vec::new();
+    for ep in &play.episodes {
+        let states: Vec<Vec<f64>> = ep
+            .clone()
+            .map(|r| play.state(r).iter().map(|&v| f64::from(v)).collect())
+            .collect();
+        let Some((start, rest)) = states.split_first() else {
+            continue;
+        };
+        for task in Task::ALL {
+            if let Some(i) = completion_index(task, &th, start, rest) {
+                rows.push(ep.start + 1 + i);
+            }
+        }
+    }
+    rows
+}
+
+/// Samples BELT tasks: a goal from the bank, fresh latent noise (and, composing, the pick of
+/// the object to move).
 #[derive(Debug, Clone)]
 pub struct BankSampler {
     bank: Arc<GoalBank>,
     latent_dim: usize,
+    compose: bool,
 }
 
 impl BankSampler {
     /// A sampler over `bank` for a policy with `latent_dim` latent entries.
     pub fn new(bank: Arc<GoalBank>, latent_dim: usize) -> Self {
-        Self { bank, latent_dim }
+        Self {
+            bank,
+            latent_dim,
+            compose: false,
+        }
+    }
+
+    /// A sampler of composed tasks ([`PgTask::composed`]).
+    pub fn composing(bank: Arc<GoalBank>, latent_dim: usize) -> Self {
+        Self {
+            compose: true,
+            ..Self::new(bank, latent_dim)
+        }
     }
 
     /// Draws one task.
@@ -219,7 +382,12 @@ impl BankSampler {
         let noise = (0..self.latent_dim)
             .map(|_| rng.sample(StandardNormal))
             .collect();
-        PgTask { goal, noise }
+        let compose = self.compose.then(|| rng.random());
+        PgTask {
+            goal,
+            noise,
+            compose,
+        }
     }
 }
 
@@ -443,6 +611,10 @@ pub struct PlanSettings {
     pub planner: PlannerConfig,
     /// Seed of the plan.
     pub seed: u64,
+    /// Composed tasks ([`PgTask::composed`]; not in the paper, off by default): each edge
+    /// moves one object of its drawn goal and keeps the others where its start has them.
+    #[serde(default)]
+    pub compose: bool,
 }
 
 /// One edge of a plan: the task, its duration and the latent it was planned with.
@@ -452,8 +624,14 @@ pub struct PlanEdge {
     pub task: PgTask,
     /// Control steps.
     pub steps: u32,
-    /// The latent plan `z` at the planned parent state.
+    /// The latent plan `z` at the planned parent state (for a composed task, of the goal
+    /// composed there; execution composes the task, and draws its latent, where the edge
+    /// really starts).
     pub z: Vec<f32>,
+    /// For a composed task, the object it moves ([`PgTask::object`] at the planned parent
+    /// state); `None` otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object: Option<usize>,
 }
 
 /// A plan as written by `belt plan`.
@@ -498,8 +676,13 @@ pub fn plan_chain(
     let policy = models.policy.clone();
     let mut env = Playground::new()?;
     let root = problem.reset(&mut env)?;
-    let propagator = models.propagator(settings.model)?;
-    let sampler = BankSampler::new(models.goals.clone(), policy.latent_dim());
+    let mut propagator = models.propagator(settings.model)?;
+    let sampler = if settings.compose {
+        propagator = Box::new(ComposingPropagator { inner: propagator });
+        BankSampler::composing(models.goals.clone(), policy.latent_dim())
+    } else {
+        BankSampler::new(models.goals.clone(), policy.latent_dim())
+    };
     let selector: Box<dyn Selector> = match settings.selector {
         SelectorKind::Tdc { d_cutoff } => {
             let tdc = models.tdc.as_ref().ok_or(EvalError::Parameter {
@@ -531,11 +714,16 @@ pub fn plan_chain(
     let mut edges = Vec::with_capacity(solution.tasks.len());
     for (k, (task, &steps)) in solution.tasks.iter().zip(&solution.durations).enumerate() {
         let parent = &solution.states[k];
-        let z = policy.z_from_noise(&parent.obs32, &task.goal, &task.noise)?;
+        // A composed task stays as drawn, with the object it moves from the planned start:
+        // execution composes it with that object where the edge really starts.
+        let object = task.object(&parent.obs32);
+        let planned = task.composed(&parent.obs32);
+        let z = policy.z_from_noise(&parent.obs32, &planned.goal, &planned.noise)?;
         edges.push(PlanEdge {
             task: task.clone(),
             steps,
             z,
+            object,
         });
     }
     Ok(PlanOutput {
@@ -616,9 +804,17 @@ pub fn execute_traced(
             let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
             let before = progress.next;
-            let aims = hold > 1 && aims_at_next_task(detector, &progress, &last, &e.task.goal);
+            // A composed task is composed where the edge really starts, its latent drawn there.
+            let (goal, z) = if e.task.compose.is_some() {
+                let t = e.task.with_object(&start, e.object);
+                let z = policy.z_from_noise(&start, &t.goal, &t.noise)?;
+                (t.goal, z)
+            } else {
+                (e.task.goal.clone(), e.z.clone())
+            };
+            let aims = hold > 1 && aims_at_next_task(detector, &progress, &last, &goal);
             let steps = if aims { e.steps * hold } else { e.steps };
-            let ok = run_policy(env, policy, &start, &e.task.goal, &e.z, steps, rng, |o| {
+            let ok = run_policy(env, policy, &start, &goal, &z, steps, rng, |o| {
                 let a = track(detector, &mut progress, &mut traj, o);
                 !(aims && a > before)
             })?;
@@ -717,4 +913,66 @@ pub fn run_policy(
         }
     }
     Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn task(goal: &[f32], compose: Option<u32>) -> PgTask {
+        PgTask {
+            goal: goal.to_vec(),
+            noise: vec![0.5],
+            compose,
+        }
+    }
+
+    #[test]
+    fn a_composed_task_moves_one_object_of_its_goal_and_keeps_the_rest_of_the_start() {
+        let start = vec![0.1f32; OBS_DIM];
+        let mut goal = vec![0.3f32; OBS_DIM];
+        // The goal has the drawer and the block elsewhere; the door, buttons and lights as
+        // the start has them (within the tolerance).
+        goal[idx::DOOR] = 0.11;
+        goal[idx::BUTTONS..idx::BLOCK_POS].fill(0.1);
+        let arm = idx::EE_POS..=idx::GRIPPER_OPENING;
+        let drawer = task(&goal, Some(0)).composed(&start);
+        let block = task(&goal, Some(1)).composed(&start);
+        assert_eq!(task(&goal, Some(0)).object(&start), Some(0));
+        assert_eq!(task(&goal, Some(1)).object(&start), Some(5));
+        assert_eq!(task(&goal, None).object(&start), None);
+        assert_eq!(task(&goal, Some(9)).with_object(&start, Some(0)), drawer);
+        assert_eq!(
+            task(&goal, Some(2)).composed(&start),
+            drawer,
+            "picks wrap around"
+        );
+        for (k, (d, b)) in drawer.goal.iter().zip(&block.goal).enumerate() {
+            let (want_d, want_b) = if arm.contains(&k) {
+                (0.3, 0.3)
+            } else if k == idx::DRAWER {
+                (0.3, 0.1)
+            } else if k >= idx::BLOCK_POS {
+                (0.1, 0.3)
+            } else {
+                (0.1, 0.1)
+            };
+            assert_eq!((*d, *b), (want_d, want_b), "entry {k}");
+        }
+        assert_eq!(drawer.noise, vec![0.5]);
+        assert_eq!(drawer.compose, None);
+        // Nothing elsewhere: the gripper alone moves.
+        let mut still = start.clone();
+        for i in arm.clone() {
+            still[i] = 0.3;
+        }
+        assert_eq!(task(&still, Some(7)).composed(&start).goal, still);
+        assert_eq!(task(&still, Some(7)).object(&start), None);
+        assert_eq!(
+            task(&goal, Some(1)).with_object(&start, None).goal[idx::BLOCK_POS],
+            0.1
+        );
+        // Uncomposed tasks are the goal as drawn.
+        assert_eq!(task(&goal, None).composed(&start), task(&goal, None));
+    }
 }

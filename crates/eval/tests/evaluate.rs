@@ -48,6 +48,7 @@ fn sim_plans_are_deterministic_and_execute_from_the_start() {
     let settings = PlanSettings {
         model: ModelKind::Sim,
         selector: SelectorKind::Tdc { d_cutoff: 64.0 },
+        compose: false,
         planner: small_planner(),
         seed: 5,
     };
@@ -107,9 +108,11 @@ fn holding_an_edge_runs_it_until_its_task_is_done_or_its_time_is_up() {
         task: PgTask {
             goal: goal.to_vec(),
             noise: Vec::new(),
+            compose: None,
         },
         steps,
         z: Vec::new(),
+        object: None,
     };
     // A transit edge back to the start (it completes no task), then one edge per subtask goal.
     let edges = [
@@ -158,6 +161,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task:tdc64+progress+draws16",
         "belt-sim:l2+draws4",
         "belt-task:tdc64+progress+hold3",
+        "belt-sim:tdc32+compose",
+        "belt-task:tdc64+progress+draws4+compose+hold3",
         "cem-task+hold2",
         "chain-lmp+hold3",
         "cem-sim",
@@ -189,6 +194,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task+hold2+hold3",
         "lmp+hold2",
         "chain-lmp+progress",
+        "cem-task+compose",
+        "belt-task+compose+compose",
         "chain-lmp+draws2",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
