@@ -164,6 +164,10 @@ pub struct PlanArgs {
     /// so every edge asks the policy to move one object (docs/results.md).
     #[arg(long)]
     compose: bool,
+    /// Shorten a found plan (not in the paper): drop edges one at a time while the model's
+    /// prediction of the rest still completes the chain.
+    #[arg(long)]
+    shortcut: bool,
     #[command(flatten)]
     planner: PlannerArgs,
     #[command(flatten)]
@@ -225,6 +229,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         },
         seed: args.seed,
         compose: args.compose,
+        shortcut: args.shortcut,
     };
     let out = plan_chain(&problem, &models, &settings)?;
     if let Some(path) = &args.out {
@@ -404,7 +409,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
-    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+compose`, `+hold<h>`), cem-sim,
+    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+compose`, `+shortcut`, `+hold<h>`), cem-sim,
     /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
     #[arg(
         long,

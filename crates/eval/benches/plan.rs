@@ -52,6 +52,7 @@ fn bench(c: &mut Criterion) {
             model,
             selector: SelectorKind::Tdc { d_cutoff: 64.0 },
             compose: false,
+            shortcut: false,
             planner: PlannerConfig {
                 samples,
                 ..PlannerConfig::default()

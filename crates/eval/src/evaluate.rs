@@ -44,6 +44,9 @@ pub enum Method {
         /// [`PlanSettings::compose`] (name suffix `+compose`).
         #[serde(default)]
         compose: bool,
+        /// [`PlanSettings::shortcut`] (name suffix `+shortcut`).
+        #[serde(default)]
+        shortcut: bool,
         /// How the found plan is executed: [`crate::planning::execute_traced`]'s `hold`
         /// (name suffix `+hold<h>` when above 1; 1 is the paper's open-loop execution).
         #[serde(default = "one")]
@@ -83,7 +86,8 @@ impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
     /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
     /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
-    /// `+compose`, [`PlanSettings::compose`], and `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
+    /// `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
+    /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
     /// `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
@@ -95,7 +99,7 @@ impl Method {
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
         let (mut progress_first, mut draws, mut hold) = (false, None, None);
-        let mut compose = false;
+        let (mut compose, mut shortcut) = (false, false);
         let count = |suffix: &str, name: &str| {
             suffix
                 .strip_prefix(name)
@@ -111,6 +115,8 @@ impl Method {
                 progress_first = true;
             } else if suffix == "compose" && belt && !compose {
                 compose = true;
+            } else if suffix == "shortcut" && belt && !shortcut {
+                shortcut = true;
             } else if let (Some(n), true, None) = (count(suffix, "draws"), belt, draws) {
                 draws = Some(n);
             } else if let (Some(h), None) = (count(suffix, "hold"), hold) {
@@ -150,6 +156,7 @@ impl Method {
                         progress_first,
                         goal_draws,
                         compose,
+                        shortcut,
                         hold,
                     })
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
@@ -173,6 +180,7 @@ impl Method {
                 progress_first,
                 goal_draws,
                 compose,
+                shortcut,
                 hold,
             } => {
                 let sel = match selector {
@@ -187,8 +195,9 @@ impl Method {
                     String::new()
                 };
                 let compose = if *compose { "+compose" } else { "" };
+                let shortcut = if *shortcut { "+shortcut" } else { "" };
                 format!(
-                    "belt-{}:{sel}{progress}{draws}{compose}{}",
+                    "belt-{}:{sel}{progress}{draws}{compose}{shortcut}{}",
                     model.name(),
                     hold_suffix(*hold)
                 )
@@ -335,12 +344,14 @@ pub fn run_one(
             progress_first,
             goal_draws,
             compose,
+            shortcut,
             hold,
         } => {
             let settings = PlanSettings {
                 model,
                 selector,
                 compose,
+                shortcut,
                 planner: PlannerConfig {
                     progress_first,
                     goal_draws,

@@ -615,6 +615,10 @@ pub struct PlanSettings {
     /// moves one object of its drawn goal and keeps the others where its start has them.
     #[serde(default)]
     pub compose: bool,
+    /// Shorten a found plan (not in the paper, off by default): drop edges while the
+    /// propagator's prediction of the rest still completes the chain.
+    #[serde(default)]
+    pub shortcut: bool,
 }
 
 /// One edge of a plan: the task, its duration and the latent it was planned with.
@@ -649,6 +653,9 @@ pub struct PlanOutput {
     pub states: Vec<Vec<f64>>,
     /// Cost-to-come of the path (control steps).
     pub cost: u64,
+    /// Edges the shortcut removed from the found path ([`PlanSettings::shortcut`]).
+    #[serde(default)]
+    pub shortcut_removed: usize,
     /// Chain tasks the planned path completes.
     pub tasks_done: usize,
     /// Planner iterations.
@@ -703,7 +710,7 @@ pub fn plan_chain(
         selector,
         problem.detector(),
     )?
-    .plan(root, &mut rng)?;
+    .plan(root.clone(), &mut rng)?;
     let end = *result.solution.nodes.last().unwrap_or(&NodeId::ROOT);
     let tasks_done = result.tree[end].progress.next;
     let mut nodes_by_tasks_done = vec![0; problem.tasks.len() + 1];
@@ -726,20 +733,122 @@ pub fn plan_chain(
             object,
         });
     }
+    let solved = result.status == PlanStatus::Exact;
+    let mut states: Vec<PgState> = solution.states.clone();
+    let mut cost = solution.cost;
+    let mut seconds = result.stats.total.as_secs_f64();
+    let mut shortcut_removed = 0;
+    if settings.shortcut && solved {
+        let t0 = std::time::Instant::now();
+        let mut prop = models.propagator(settings.model)?;
+        let before = edges.len();
+        (edges, states) = shortcut(
+            problem,
+            &policy,
+            prop.as_mut(),
+            (edges, states),
+            settings.seed,
+        )?;
+        shortcut_removed = before - edges.len();
+        cost = edges.iter().map(|e| u64::from(e.steps)).sum();
+        seconds += t0.elapsed().as_secs_f64();
+    }
     Ok(PlanOutput {
         problem: problem.clone(),
         settings: settings.clone(),
-        solved: result.status == PlanStatus::Exact,
+        solved,
         edges,
-        states: solution.states.iter().map(|s| s.obs.to_vec()).collect(),
-        cost: solution.cost,
+        states: states.iter().map(|s| s.obs.to_vec()).collect(),
+        cost,
+        shortcut_removed,
         tasks_done,
         goal_redraws: result.stats.goal_redraws,
         iterations: result.stats.iterations,
         nodes: result.stats.nodes,
         nodes_by_tasks_done,
-        seconds: result.stats.total.as_secs_f64(),
+        seconds,
     })
+}
+
+/// The task an edge of a plan gives the policy from `start`: a composed task composed there
+/// with the plan's object, any other task as it is.
+fn edge_task(e: &PlanEdge, start: &[f32]) -> PgTask {
+    if e.task.compose.is_some() {
+        e.task.with_object(start, e.object)
+    } else {
+        e.task.clone()
+    }
+}
+
+/// Predicts a sequence of edges from `root` with `prop`; the node states (root first) and
+/// the edges with their latents drawn at the predicted starts, if the chain detector accepts
+/// the predicted path, else `None`.
+fn predict_path(
+    problem: &ChainProblem,
+    policy: &Policy,
+    prop: &mut dyn Propagator<PgState, PgTask>,
+    root: &PgState,
+    edges: &[PlanEdge],
+    rng: &mut PlanRng,
+) -> Result<Option<(Vec<PlanEdge>, Vec<PgState>)>> {
+    let detector = problem.detector();
+    let mut progress = detector.start(root);
+    let mut states = vec![root.clone()];
+    let mut out = Vec::with_capacity(edges.len());
+    for e in edges {
+        let from = states.last().cloned().unwrap_or_else(|| root.clone());
+        let task = edge_task(e, &from.obs32);
+        let z = policy.z_from_noise(&from.obs32, &task.goal, &task.noise)?;
+        let edge = prop
+            .propagate(&from, &task, e.steps, rng)
+            .map_err(|err| EvalError::Propagate(err.to_string()))?;
+        progress = detector.advance(&progress, &from, &edge.states);
+        let Some(end) = edge.states.into_iter().last() else {
+            return Ok(None);
+        };
+        states.push(end);
+        out.push(PlanEdge { z, ..e.clone() });
+    }
+    let done = progress.next >= problem.tasks.len();
+    Ok(done.then_some((out, states)))
+}
+
+/// Shortens a solved plan (not in the paper): drops one edge at a time, first to last and
+/// again until none can go, while the propagator's prediction of the remaining edges from the
+/// root still completes the chain (a composed edge keeps its object). Returns the edges and
+/// the predicted node states, root first (`planned` as it is if its own edges do not complete
+/// the chain when predicted again).
+fn shortcut(
+    problem: &ChainProblem,
+    policy: &Policy,
+    prop: &mut dyn Propagator<PgState, PgTask>,
+    planned: (Vec<PlanEdge>, Vec<PgState>),
+    seed: u64,
+) -> Result<(Vec<PlanEdge>, Vec<PgState>)> {
+    let mut rng = PlanRng::seed_from_u64(seed);
+    let Some(root) = planned.1.first().cloned() else {
+        return Ok(planned);
+    };
+    let root = &root;
+    let Some((mut edges, mut states)) =
+        predict_path(problem, policy, prop, root, &planned.0, &mut rng)?
+    else {
+        // The path does not replay in prediction (a stochastic propagator): left as planned.
+        return Ok(planned);
+    };
+    let mut k = 0;
+    while k < edges.len() {
+        let mut trial = edges.clone();
+        trial.remove(k);
+        match predict_path(problem, policy, prop, root, &trial, &mut rng)? {
+            Some((e, s)) => {
+                (edges, states) = (e, s);
+                k = 0;
+            }
+            None => k += 1,
+        }
+    }
+    Ok((edges, states))
 }
 
 /// Executes a sequence of `(task, steps)` edges with the policy in the simulator from the
@@ -918,6 +1027,68 @@ pub fn run_policy(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Edges that land exactly on their goal.
+    struct Jump;
+
+    impl Propagator<PgState, PgTask> for Jump {
+        fn propagate(
+            &mut self,
+            _from: &PgState,
+            task: &PgTask,
+            _steps: u32,
+            _rng: &mut PlanRng,
+        ) -> std::result::Result<Edge<PgState>, BoxError> {
+            Ok(Edge::end_only(PgState::from_f32(&task.goal)?))
+        }
+    }
+
+    #[test]
+    fn the_shortcut_drops_the_edges_the_chain_does_not_need() {
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models");
+        let policy = Policy::load(dir.join("policy-gcbc")).unwrap();
+        let problem = ChainProblem::new(vec![Task::OpenDrawer], 1).unwrap();
+        let root = problem.reset(&mut Playground::new().unwrap()).unwrap();
+        let edge = |f: &dyn Fn(&mut Vec<f32>), steps| {
+            let mut goal = root.obs32.to_vec();
+            f(&mut goal);
+            PlanEdge {
+                task: PgTask {
+                    goal,
+                    noise: Vec::new(),
+                    compose: None,
+                },
+                steps,
+                z: Vec::new(),
+                object: None,
+            }
+        };
+        let open = |g: &mut Vec<f32>| g[idx::DRAWER] = 0.2;
+        let edges = vec![
+            edge(&|g| g[idx::EE_POS] += 0.1, 32),
+            edge(&open, 64),
+            edge(&|g| (open(g), g[idx::DOOR] = 0.3).1, 96),
+        ];
+        let states: Vec<PgState> = vec![root.clone(); 4];
+        let (short, predicted) =
+            shortcut(&problem, &policy, &mut Jump, (edges.clone(), states), 0).unwrap();
+        // First to last: the gripper's move goes, then the first opening (the last edge opens
+        // the drawer too).
+        assert_eq!(short, vec![edges[2].clone()]);
+        assert_eq!(predicted.len(), 2);
+        assert!((predicted[1].obs[idx::DRAWER] - 0.2).abs() < 1e-6);
+        // A path whose prediction does not complete the chain is left as it was.
+        let idle = vec![edges[0].clone()];
+        let (kept, _) = shortcut(
+            &problem,
+            &policy,
+            &mut Jump,
+            (idle.clone(), vec![root.clone(); 2]),
+            0,
+        )
+        .unwrap();
+        assert_eq!(kept, idle);
+    }
 
     fn task(goal: &[f32], compose: Option<u32>) -> PgTask {
         PgTask {

@@ -49,6 +49,7 @@ fn sim_plans_are_deterministic_and_execute_from_the_start() {
         model: ModelKind::Sim,
         selector: SelectorKind::Tdc { d_cutoff: 64.0 },
         compose: false,
+        shortcut: false,
         planner: small_planner(),
         seed: 5,
     };
@@ -163,6 +164,7 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task:tdc64+progress+hold3",
         "belt-sim:tdc32+compose",
         "belt-task:tdc64+progress+draws4+compose+hold3",
+        "belt-task:tdc64+compose+shortcut+hold2",
         "cem-task+hold2",
         "chain-lmp+hold3",
         "cem-sim",
