@@ -138,7 +138,11 @@ fn run_goals(
         let before = progress.next;
         let last = traj.last().copied().unwrap_or(root.obs);
         let aims = cfg.hold > 1 && aims_at_next_task(detector, &progress, &last, goal);
-        let mut left = if aims { steps * cfg.hold } else { *steps };
+        let mut left = if aims {
+            steps.saturating_mul(cfg.hold)
+        } else {
+            *steps
+        };
         while left > 0 {
             let chunk = if cfg.replan_every == 0 {
                 left

@@ -171,7 +171,9 @@ impl PgTask {
         goal.resize(self.goal.len(), 0.0);
         let taken = object.map_or(&[][..], |k| OBJECTS.get(k).copied().unwrap_or(&[]));
         for i in (idx::EE_POS..=idx::GRIPPER_OPENING).chain(taken.iter().copied()) {
-            goal[i] = self.goal[i];
+            if let (Some(d), Some(&v)) = (goal.get_mut(i), self.goal.get(i)) {
+                *d = v;
+            }
         }
         PgTask {
             goal,
@@ -922,7 +924,11 @@ pub fn execute_traced(
                 (e.task.goal.clone(), e.z.clone())
             };
             let aims = hold > 1 && aims_at_next_task(detector, &progress, &last, &goal);
-            let steps = if aims { e.steps * hold } else { e.steps };
+            let steps = if aims {
+                e.steps.saturating_mul(hold)
+            } else {
+                e.steps
+            };
             let ok = run_policy(env, policy, &start, &goal, &z, steps, rng, |o| {
                 let a = track(detector, &mut progress, &mut traj, o);
                 !(aims && a > before)
