@@ -148,7 +148,8 @@ fn run_goals(
                 left
             } else {
                 left.min(cfg.replan_every)
-            };
+            }
+            .min(u32::MAX as usize);
             let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
             let z = policy.sample_z(&start, goal, rng)?;
