@@ -725,15 +725,15 @@ pub fn plan_chain(
         let parent = &solution.states[k];
         // A composed task stays as drawn, with the object it moves from the planned start:
         // execution composes it with that object where the edge really starts.
-        let object = task.object(&parent.obs32);
-        let planned = task.composed(&parent.obs32);
-        let z = policy.z_from_noise(&parent.obs32, &planned.goal, &planned.noise)?;
-        edges.push(PlanEdge {
+        let mut edge = PlanEdge {
             task: task.clone(),
             steps,
-            z,
-            object,
-        });
+            z: Vec::new(),
+            object: task.object(&parent.obs32),
+        };
+        let planned = edge_task(&edge, &parent.obs32);
+        edge.z = policy.z_from_noise(&parent.obs32, &planned.goal, &planned.noise)?;
+        edges.push(edge);
     }
     let solved = result.status == PlanStatus::Exact;
     let mut states: Vec<PgState> = solution.states.clone();
@@ -917,7 +917,7 @@ pub fn execute_traced(
             let before = progress.next;
             // A composed task is composed where the edge really starts, its latent drawn there.
             let (goal, z) = if e.task.compose.is_some() {
-                let t = e.task.with_object(&start, e.object);
+                let t = edge_task(e, &start);
                 let z = policy.z_from_noise(&start, &t.goal, &t.noise)?;
                 (t.goal, z)
             } else {
