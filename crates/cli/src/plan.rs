@@ -159,6 +159,12 @@ pub struct PlanArgs {
     /// draw takes the nearest node. 1 (the default) expands towards every goal drawn.
     #[arg(long, default_value_t = 1)]
     goal_draws: u32,
+    /// Goal bias (not in the paper): draw up to this many goals per iteration while the
+    /// drawn goal (composed at the selected node with `--compose`), fed to the chain detector
+    /// after the node's state, would not complete the chain's next task there; the last draw
+    /// is expanded whatever it aims at. 1 (the default) expands towards every goal drawn.
+    #[arg(long, default_value_t = 1)]
+    aim_draws: u32,
     /// Composed tasks (not in the paper): each edge's goal keeps the objects of the edge's
     /// start but one that the drawn goal has elsewhere, taken from the goal with its gripper,
     /// so every edge asks the policy to move one object (docs/results.md).
@@ -225,6 +231,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         planner: PlannerConfig {
             progress_first: args.progress_first,
             goal_draws: args.goal_draws,
+            aim_draws: args.aim_draws,
             ..args.planner.config()
         },
         seed: args.seed,
@@ -244,7 +251,8 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         "chain": problem.name(), "start": problem.start.to_string(), "solved": out.solved,
         "tasks_done": out.tasks_done, "edges": out.edges.len(), "cost": out.cost,
         "nodes": out.nodes, "nodes_by_tasks_done": out.nodes_by_tasks_done,
-        "goal_redraws": out.goal_redraws, "seconds": out.seconds,
+        "goal_redraws": out.goal_redraws, "aimed_edges": out.aimed_edges,
+        "seconds": out.seconds,
     });
     if args.json {
         println!("{summary}");
@@ -409,7 +417,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
-    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+compose`, `+shortcut`, `+hold<h>`), cem-sim,
+    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+hold<h>`), cem-sim,
     /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
     #[arg(
         long,

@@ -20,6 +20,9 @@ pub enum ConfigError {
     /// `goal_draws` of zero: every iteration draws at least one goal.
     #[error("goal_draws = 0 is not allowed; give 1 (expand towards every drawn goal) or more")]
     ZeroGoalDraws,
+    /// `aim_draws` of zero: every iteration draws at least one goal.
+    #[error("aim_draws = 0 is not allowed; give 1 (no goal bias) or more")]
+    ZeroAimDraws,
     /// Neither an iteration count nor a time budget bounds the search.
     #[error(
         "the search is unbounded: samples is 0 and no time budget is set; give samples > 0 or a time budget"

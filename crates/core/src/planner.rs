@@ -39,6 +39,12 @@ pub struct PlannerConfig {
     /// a goal far from every node asks the model for an edge it was never trained on
     /// (docs/results.md measures both).
     pub goal_draws: u32,
+    /// Tasks drawn per iteration at most for the selected node (selected once, for the first
+    /// draw) until one aims at the task's next step from there, as [`Belt::plan_aimed`]'s
+    /// `aims` judges it (a cheap test before any rollout, e.g. the detector fed the goal);
+    /// that one is expanded, or where none aims the first, so the tree still explores. 1 (the default, the paper, which
+    /// does not goal-bias) expands towards every drawn goal; [`Belt::plan`] never judges aim.
+    pub aim_draws: u32,
 }
 
 /// The cost a node is offered to the selector with: its cost-to-come, or with
@@ -63,6 +69,7 @@ impl Default for PlannerConfig {
             expand_solutions: false,
             progress_first: false,
             goal_draws: 1,
+            aim_draws: 1,
         }
     }
 }
@@ -78,6 +85,9 @@ impl PlannerConfig {
         }
         if self.goal_draws == 0 {
             return Err(ConfigError::ZeroGoalDraws);
+        }
+        if self.aim_draws == 0 {
+            return Err(ConfigError::ZeroAimDraws);
         }
         match self.time_budget {
             Some(t) if t.is_zero() => return Err(ConfigError::ZeroTimeBudget),
@@ -140,6 +150,10 @@ pub struct PlanStats {
     /// ([`PlannerConfig::goal_draws`]).
     #[serde(default)]
     pub goal_redraws: usize,
+    /// Iterations whose edge aims at the next step from its node, with
+    /// [`PlannerConfig::aim_draws`] above 1 (0 otherwise).
+    #[serde(default)]
+    pub aimed_edges: usize,
     /// Time per phase.
     pub phases: PhaseTimes,
     /// Total wall time of the plan.
@@ -247,6 +261,26 @@ where
         P: Propagator<S, T::Task>,
         D: SuccessDetector<S>,
     {
+        self.plan_aimed(start, rng, |_, _, _| true)
+    }
+
+    /// [`Belt::plan`] with a goal bias (not in the paper): `aims(state, progress, task)` says
+    /// whether `task`, expanded from a node with that state and detector progress, aims at the
+    /// next step of the task (for a chain: whether its goal would complete the next subtask).
+    /// Each iteration draws up to [`PlannerConfig::aim_draws`] tasks for its node and expands
+    /// the first that aims, or the first drawn where none does. With `aim_draws` 1, `aims` is
+    /// never called and this is [`Belt::plan`].
+    pub fn plan_aimed<S>(
+        &mut self,
+        start: S,
+        rng: &mut PlanRng,
+        mut aims: impl FnMut(&S, &D::Progress, &T::Task) -> bool,
+    ) -> Result<PlanResult<S, T::Task, D::Progress>, PlanError>
+    where
+        S: Observation + Clone,
+        P: Propagator<S, T::Task>,
+        D: SuccessDetector<S>,
+    {
         let t_plan = Instant::now();
         if let Some((index, value)) = first_non_finite(start.observation()) {
             return Err(PlanError::InvalidStart { index, value });
@@ -284,6 +318,7 @@ where
         let mut stop = StopReason::Samples;
         let mut iteration = 0usize;
         let mut goal_redraws = 0usize;
+        let mut aimed_edges = 0usize;
 
         loop {
             if self.config.samples > 0 && iteration >= self.config.samples {
@@ -300,7 +335,7 @@ where
 
             let (mut sample_time, mut select_time) = (Duration::ZERO, Duration::ZERO);
             let mut draw = 1;
-            let (task, steps, parent) = loop {
+            let (mut task, steps, parent) = loop {
                 let t0 = Instant::now();
                 let task = self.sampler.sample(rng);
                 let steps = self.config.durations[rng.random_range(0..self.config.durations.len())];
@@ -322,6 +357,25 @@ where
                     }
                 }
             };
+            // The goal bias: more tasks drawn for the selected node until one aims at its next
+            // step (no selection per draw: the aim test is cheap, a selection is not).
+            if self.config.aim_draws > 1 {
+                let t1 = Instant::now();
+                let node = &tree[parent];
+                if aims(&node.state, &node.progress, &task) {
+                    aimed_edges += 1;
+                } else {
+                    for _ in 1..self.config.aim_draws {
+                        let other = self.sampler.sample(rng);
+                        if aims(&node.state, &node.progress, &other) {
+                            task = other;
+                            aimed_edges += 1;
+                            break;
+                        }
+                    }
+                }
+                sample_time += t1.elapsed();
+            }
             let t2 = Instant::now();
             let parent_node = &tree[parent];
             let edge: Edge<S> = self
@@ -411,6 +465,7 @@ where
             solutions,
             first_solution_iteration,
             goal_redraws,
+            aimed_edges,
             phases,
             total: t_plan.elapsed(),
         };

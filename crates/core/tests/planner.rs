@@ -445,3 +445,86 @@ fn zero_goal_draws_is_a_typed_error() {
             .contains("goal_draws")
     );
 }
+
+#[test]
+fn aim_draws_redraw_tasks_that_miss_the_next_step_for_the_selected_node() {
+    let cfg = |aim_draws: u32| PlannerConfig {
+        samples: 300,
+        durations: vec![1, 2, 3],
+        aim_draws,
+        ..PlannerConfig::default()
+    };
+    // "Aims": the step heads forward by more than 0.5 per control step (a third of draws).
+    let plan = |aim_draws: u32, calls: &mut usize| {
+        let mut belt = Belt::new(
+            cfg(aim_draws),
+            LineSampler,
+            LineProp,
+            Uniform::new(),
+            Reach(1e9),
+        )
+        .unwrap();
+        belt.plan_aimed([0.0f32], &mut PlanRng::seed_from_u64(5), |s, p, v| {
+            *calls += 1;
+            assert!(s[0].is_finite() && !*p);
+            *v > 0.5
+        })
+        .unwrap()
+    };
+    let slow = |r: &PlanResult<[f32; 1], f32, bool>| {
+        r.tree
+            .nodes()
+            .iter()
+            .filter(|n| n.task.is_some_and(|v| v <= 0.5))
+            .count()
+    };
+    let tasks = |r: &PlanResult<[f32; 1], f32, bool>| -> Vec<Option<f32>> {
+        r.tree.nodes().iter().map(|n| n.task).collect()
+    };
+    // One draw: the test is never asked, and the tree is plan()'s.
+    let mut calls = 0;
+    let one = plan(1, &mut calls);
+    assert_eq!((calls, one.stats.aimed_edges), (0, 0));
+    let mut plain = Belt::new(cfg(1), LineSampler, LineProp, Uniform::new(), Reach(1e9)).unwrap();
+    let reference = plain
+        .plan([0.0f32], &mut PlanRng::seed_from_u64(5))
+        .unwrap();
+    assert_eq!(tasks(&one), tasks(&reference));
+    assert!(slow(&one) > 150, "{} of 300 edges miss", slow(&one));
+    // 32 draws: a miss survives only when all 32 draws miss ((2/3)^32 per iteration), and the
+    // draws stop at the first that aims.
+    let mut calls = 0;
+    let aimed = plan(32, &mut calls);
+    assert_eq!(slow(&aimed), 0);
+    assert_eq!(aimed.stats.aimed_edges, 300);
+    assert!((300..300 * 32).contains(&calls), "{calls} aim tests");
+    assert_eq!(aimed.stats.iterations, 300);
+    // Where nothing aims, every draw is tested and the first drawn is expanded.
+    let mut belt = Belt::new(cfg(4), LineSampler, LineProp, Uniform::new(), Reach(1e9)).unwrap();
+    let (mut tested, mut firsts) = (Vec::new(), Vec::new());
+    let none = belt
+        .plan_aimed([0.0f32], &mut PlanRng::seed_from_u64(5), |_, _, v| {
+            if tested.len() % 4 == 0 {
+                firsts.push(*v);
+            }
+            tested.push(*v);
+            false
+        })
+        .unwrap();
+    assert_eq!((none.stats.aimed_edges, tested.len()), (0, 300 * 4));
+    let expanded: Vec<f32> = none.tree.nodes().iter().filter_map(|n| n.task).collect();
+    assert_eq!(expanded, firsts);
+}
+
+#[test]
+fn zero_aim_draws_is_a_typed_error() {
+    let cfg = PlannerConfig {
+        aim_draws: 0,
+        ..PlannerConfig::default()
+    };
+    assert_eq!(
+        Belt::new(cfg, LineSampler, LineProp, Uniform::new(), Reach(1.0)).err(),
+        Some(ConfigError::ZeroAimDraws)
+    );
+    assert!(ConfigError::ZeroAimDraws.to_string().contains("aim_draws"));
+}

@@ -41,6 +41,9 @@ pub enum Method {
         /// [`PlannerConfig::goal_draws`] (name suffix `+draws<n>` when above 1).
         #[serde(default = "one")]
         goal_draws: u32,
+        /// [`PlannerConfig::aim_draws`] (name suffix `+aim<n>` when above 1).
+        #[serde(default = "one")]
+        aim_draws: u32,
         /// [`PlanSettings::compose`] (name suffix `+compose`).
         #[serde(default)]
         compose: bool,
@@ -86,19 +89,19 @@ impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
     /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
     /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
-    /// `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
+    /// `+aim<n>`, its [`PlannerConfig::aim_draws`], `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
     /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
     /// `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+compose][+hold<h>], \
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+hold<h>], \
                        cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
-        let (mut progress_first, mut draws, mut hold) = (false, None, None);
+        let (mut progress_first, mut draws, mut aim, mut hold) = (false, None, None, None);
         let (mut compose, mut shortcut) = (false, false);
         let count = |suffix: &str, name: &str| {
             suffix
@@ -119,6 +122,8 @@ impl Method {
                 shortcut = true;
             } else if let (Some(n), true, None) = (count(suffix, "draws"), belt, draws) {
                 draws = Some(n);
+            } else if let (Some(n), true, None) = (count(suffix, "aim"), belt, aim) {
+                aim = Some(n);
             } else if let (Some(h), None) = (count(suffix, "hold"), hold) {
                 hold = Some(h);
             } else {
@@ -126,6 +131,7 @@ impl Method {
             }
         }
         let goal_draws = draws.unwrap_or(1);
+        let aim_draws = aim.unwrap_or(1);
         let hold = hold.unwrap_or(1);
         let (head, sel) = match body.split_once(':') {
             Some((h, sel)) => (h, Some(sel)),
@@ -155,6 +161,7 @@ impl Method {
                         selector,
                         progress_first,
                         goal_draws,
+                        aim_draws,
                         compose,
                         shortcut,
                         hold,
@@ -179,6 +186,7 @@ impl Method {
                 selector,
                 progress_first,
                 goal_draws,
+                aim_draws,
                 compose,
                 shortcut,
                 hold,
@@ -194,10 +202,15 @@ impl Method {
                 } else {
                     String::new()
                 };
+                let aim = if *aim_draws > 1 {
+                    format!("+aim{aim_draws}")
+                } else {
+                    String::new()
+                };
                 let compose = if *compose { "+compose" } else { "" };
                 let shortcut = if *shortcut { "+shortcut" } else { "" };
                 format!(
-                    "belt-{}:{sel}{progress}{draws}{compose}{shortcut}{}",
+                    "belt-{}:{sel}{progress}{draws}{aim}{compose}{shortcut}{}",
                     model.name(),
                     hold_suffix(*hold)
                 )
@@ -343,6 +356,7 @@ pub fn run_one(
             selector,
             progress_first,
             goal_draws,
+            aim_draws,
             compose,
             shortcut,
             hold,
@@ -355,6 +369,7 @@ pub fn run_one(
                 planner: PlannerConfig {
                     progress_first,
                     goal_draws,
+                    aim_draws,
                     ..cfg.planner.clone()
                 },
                 seed,

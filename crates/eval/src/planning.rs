@@ -672,6 +672,10 @@ pub struct PlanOutput {
     /// ([`PlannerConfig::goal_draws`]).
     #[serde(default)]
     pub goal_redraws: usize,
+    /// Planner iterations whose edge aims at the chain's next task from its node
+    /// ([`PlannerConfig::aim_draws`]).
+    #[serde(default)]
+    pub aimed_edges: usize,
     /// Wall time of the plan (s).
     pub seconds: f64,
 }
@@ -705,6 +709,9 @@ pub fn plan_chain(
         SelectorKind::Uniform => Box::new(Uniform::new()),
     };
     let mut rng = PlanRng::seed_from_u64(settings.seed);
+    // The goal bias (`aim_draws` > 1): the edge's goal as the policy would get it there, fed
+    // to the chain detector after the node's state.
+    let detector = problem.detector();
     let result = Belt::new(
         settings.planner.clone(),
         sampler,
@@ -712,7 +719,13 @@ pub fn plan_chain(
         selector,
         problem.detector(),
     )?
-    .plan(root.clone(), &mut rng)?;
+    .plan_aimed(
+        root.clone(),
+        &mut rng,
+        |s: &PgState, progress, task: &PgTask| {
+            aims_at_next_task(&detector, progress, &s.obs, &task.composed(&s.obs32).goal)
+        },
+    )?;
     let end = *result.solution.nodes.last().unwrap_or(&NodeId::ROOT);
     let tasks_done = result.tree[end].progress.next;
     let mut nodes_by_tasks_done = vec![0; problem.tasks.len() + 1];
@@ -765,6 +778,7 @@ pub fn plan_chain(
         shortcut_removed,
         tasks_done,
         goal_redraws: result.stats.goal_redraws,
+        aimed_edges: result.stats.aimed_edges,
         iterations: result.stats.iterations,
         nodes: result.stats.nodes,
         nodes_by_tasks_done,

@@ -5,13 +5,13 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use belt_core::{PlannerConfig, SelectorKind};
+use belt_core::{PlannerConfig, SelectorKind, SuccessDetector};
 use belt_eval::baselines::{CemConfig, cem, scripted_goals};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
     ChainProblem, GoalBank, ModelKind, Models, PgTask, PlanEdge, PlanSettings, SimPropagator,
-    execute, execute_traced, plan_chain,
+    aims_at_next_task, execute, execute_traced, plan_chain,
 };
 use belt_eval::report::report;
 use belt_learn::{Policy, Tdc};
@@ -153,6 +153,43 @@ fn holding_an_edge_runs_it_until_its_task_is_done_or_its_time_is_up() {
 }
 
 #[test]
+fn aimed_plans_expand_goals_that_would_complete_the_next_task() {
+    let m = models();
+    let problem = ChainProblem::new(vec![Task::OpenDrawer, Task::PushRed], 3).unwrap();
+    let settings = |aim_draws| PlanSettings {
+        model: ModelKind::Sim,
+        selector: SelectorKind::Tdc { d_cutoff: 64.0 },
+        compose: true,
+        shortcut: false,
+        planner: PlannerConfig {
+            aim_draws,
+            ..small_planner()
+        },
+        seed: 5,
+    };
+    assert_eq!(
+        plan_chain(&problem, &m, &settings(1)).unwrap().aimed_edges,
+        0
+    );
+    // A composed goal opens the drawer for a few percent of the bank's goals: 400 draws find
+    // one for every node (the drawer is closed at this start).
+    let plan = plan_chain(&problem, &m, &settings(400)).unwrap();
+    assert_eq!(plan.aimed_edges, plan.iterations);
+    let detector = problem.detector();
+    let mut root = [0f64; belt_playground::layout::OBS_DIM];
+    root.copy_from_slice(&plan.states[0]);
+    let start: Vec<f32> = root.iter().map(|&v| v as f32).collect();
+    let first = &plan.edges[0];
+    let goal = first.task.with_object(&start, first.object).goal;
+    assert!(aims_at_next_task(
+        &detector,
+        &detector.start(&root),
+        &root,
+        &goal
+    ));
+}
+
+#[test]
 fn method_names_round_trip_and_bad_ones_are_refused() {
     for s in [
         "belt-sim:tdc64",
@@ -165,6 +202,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-sim:tdc32+compose",
         "belt-task:tdc64+progress+draws4+compose+hold3",
         "belt-task:tdc64+compose+shortcut+hold2",
+        "belt-task:tdc64+progress+aim100+compose+hold16",
+        "belt-sim:l2+draws4+aim8",
         "cem-task+hold2",
         "chain-lmp+hold3",
         "cem-sim",
@@ -199,6 +238,10 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "cem-task+compose",
         "belt-task+compose+compose",
         "chain-lmp+draws2",
+        "belt-task+aim0",
+        "belt-task+aim4+aim8",
+        "cem-task+aim4",
+        "chain-lmp+aim2",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
         assert!(e.contains("belt-sim"), "{bad}: {e}");
