@@ -9,7 +9,8 @@ use belt_core::{PlannerConfig, SelectorKind};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
-    ChainProblem, GoalBank, ModelKind, Models, PlanOutput, PlanSettings, execute_traced, plan_chain,
+    ChainProblem, GoalBank, ModelKind, Models, PlanOutput, PlanSettings, Replanner,
+    execute_replanning, execute_traced, plan_chain,
 };
 use belt_eval::report::{Report, report};
 use belt_learn::{Policy, Tdc};
@@ -293,11 +294,9 @@ pub struct ExecuteArgs {
     /// Seed of the executions.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Policy folder (default: the Play-GCBC, the best goal reacher of the shipped policies,
-    /// docs/policy.md; with `models/policy`, the Play-LMP, each planned task also carries a
-    /// latent plan, as in the paper).
-    #[arg(long, default_value = "models/policy-gcbc")]
-    policy: PathBuf,
+    /// The models (only the policy unless `--replan` is above 0).
+    #[command(flatten)]
+    models: ModelArgs,
     /// Draw the first execution into this folder: every `--every` steps and each edge's end
     /// (exec_STEP.png).
     #[arg(long)]
@@ -320,6 +319,12 @@ pub struct ExecuteArgs {
     /// that task done, for at most h times its duration; the other edges run their duration.
     #[arg(long, default_value_t = 1)]
     hold: u32,
+    /// Replans per execution at most (not in the paper, which executes its one plan open
+    /// loop): where an edge aimed at the chain's next task ends without it done, or the plan's
+    /// edges run out first, plan the rest of the chain again from where the execution stands,
+    /// with the plan's settings and the models given here. 0 (the default): no replanning.
+    #[arg(long, default_value_t = 0)]
+    replan: usize,
 }
 
 /// Run `belt execute`.
@@ -339,15 +344,34 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
         bail!("--every 0 is not a frame interval; give at least 1");
     }
     let layout = layout_info();
-    let policy = Policy::load_for_layout(&args.policy, &layout)?;
-    let traced = execute_traced(
-        &plan.problem,
-        &policy,
-        &plan.edges,
-        args.hold,
-        args.replays,
-        args.seed,
-    )?;
+    let traced = if args.replan > 0 {
+        let need_tdc = matches!(plan.settings.selector, SelectorKind::Tdc { .. });
+        let models = args.models.load(need_tdc)?;
+        let replanner = Replanner {
+            models: &models,
+            settings: &plan.settings,
+            replans: args.replan,
+        };
+        execute_replanning(
+            &plan.problem,
+            &plan.edges,
+            args.hold,
+            replanner,
+            args.replays,
+            args.seed,
+        )?
+    } else {
+        let policy = Policy::load_for_layout(&args.models.policy, &layout)?;
+        execute_traced(
+            &plan.problem,
+            &policy,
+            &plan.edges,
+            args.hold,
+            args.replays,
+            args.seed,
+        )?
+    };
+    let replans: Vec<usize> = traced.iter().map(|x| x.replans).collect();
     // The step index of each edge's end state as planned (entry 0 is the start).
     let planned_ends: Vec<usize> = plan
         .edges
@@ -383,7 +407,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             .zip(&tasks_done)
             .map(|(x, done)| {
                 serde_json::json!({"success": x.success, "tasks_done": done,
-                    "edge_ends": x.edge_ends, "states": x.states})
+                    "edge_ends": x.edge_ends, "replans": x.replans, "states": x.states})
             })
             .collect();
         write_json(
@@ -398,7 +422,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             "{}",
             serde_json::json!({"chain": plan.problem.name(), "planned_solved": plan.solved,
                 "replays": verdicts.len(), "successes": ok, "verdicts": verdicts,
-                "tasks_done": tasks_done})
+                "tasks_done": tasks_done, "replans": replans})
         );
     } else {
         println!(
@@ -417,7 +441,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
-    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+hold<h>`), cem-sim,
+    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+replan<r>`, `+hold<h>`), cem-sim,
     /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
     #[arg(
         long,

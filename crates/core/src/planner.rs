@@ -274,6 +274,25 @@ where
         &mut self,
         start: S,
         rng: &mut PlanRng,
+        aims: impl FnMut(&S, &D::Progress, &T::Task) -> bool,
+    ) -> Result<PlanResult<S, T::Task, D::Progress>, PlanError>
+    where
+        S: Observation + Clone,
+        P: Propagator<S, T::Task>,
+        D: SuccessDetector<S>,
+    {
+        let progress = self.detector.start(&start);
+        self.plan_aimed_from(start, progress, rng, aims)
+    }
+
+    /// [`Belt::plan_aimed`] from a start whose trajectory so far has made `progress` (the
+    /// detector's progress there, e.g. to replan in the middle of an execution: the root is
+    /// where the execution stands, and the tree goes on judging the whole trajectory).
+    pub fn plan_aimed_from<S>(
+        &mut self,
+        start: S,
+        progress: D::Progress,
+        rng: &mut PlanRng,
         mut aims: impl FnMut(&S, &D::Progress, &T::Task) -> bool,
     ) -> Result<PlanResult<S, T::Task, D::Progress>, PlanError>
     where
@@ -286,7 +305,7 @@ where
             return Err(PlanError::InvalidStart { index, value });
         }
         let mut phases = PhaseTimes::default();
-        let root_progress = self.detector.start(&start);
+        let root_progress = progress;
         let root_solved = self.detector.is_success(&root_progress);
         let mut tree = Tree::new(start, root_progress);
         self.selector.clear();

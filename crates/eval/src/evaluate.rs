@@ -22,7 +22,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::baselines::{CemConfig, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
-use crate::planning::{ChainProblem, ModelKind, Models, PlanSettings, execute, plan_chain};
+use crate::planning::{
+    ChainProblem, ModelKind, Models, PlanSettings, Replanner, execute, execute_replanning,
+    plan_chain,
+};
 use crate::{EvalError, Result};
 
 /// A method of the evaluation.
@@ -50,6 +53,10 @@ pub enum Method {
         /// [`PlanSettings::shortcut`] (name suffix `+shortcut`).
         #[serde(default)]
         shortcut: bool,
+        /// Replans per execution at most ([`crate::planning::execute_replanning`]; name suffix
+        /// `+replan<r>` when above 0; 0 is the paper's single plan).
+        #[serde(default)]
+        replans: u32,
         /// How the found plan is executed: [`crate::planning::execute_traced`]'s `hold`
         /// (name suffix `+hold<h>` when above 1; 1 is the paper's open-loop execution).
         #[serde(default = "one")]
@@ -89,19 +96,21 @@ impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
     /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
     /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
-    /// `+aim<n>`, its [`PlannerConfig::aim_draws`], `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
+    /// `+aim<n>`, its [`PlannerConfig::aim_draws`], `+replan<r>`, replans per execution,
+    /// `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
     /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
     /// `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+hold<h>], \
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+replan<r>][+hold<h>], \
                        cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
         let (mut progress_first, mut draws, mut aim, mut hold) = (false, None, None, None);
+        let mut replan = None;
         let (mut compose, mut shortcut) = (false, false);
         let count = |suffix: &str, name: &str| {
             suffix
@@ -124,6 +133,8 @@ impl Method {
                 draws = Some(n);
             } else if let (Some(n), true, None) = (count(suffix, "aim"), belt, aim) {
                 aim = Some(n);
+            } else if let (Some(n), true, None) = (count(suffix, "replan"), belt, replan) {
+                replan = Some(n);
             } else if let (Some(h), None) = (count(suffix, "hold"), hold) {
                 hold = Some(h);
             } else {
@@ -164,6 +175,7 @@ impl Method {
                         aim_draws,
                         compose,
                         shortcut,
+                        replans: replan.unwrap_or(0),
                         hold,
                     })
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
@@ -189,6 +201,7 @@ impl Method {
                 aim_draws,
                 compose,
                 shortcut,
+                replans,
                 hold,
             } => {
                 let sel = match selector {
@@ -209,8 +222,13 @@ impl Method {
                 };
                 let compose = if *compose { "+compose" } else { "" };
                 let shortcut = if *shortcut { "+shortcut" } else { "" };
+                let replan = if *replans > 0 {
+                    format!("+replan{replans}")
+                } else {
+                    String::new()
+                };
                 format!(
-                    "belt-{}:{sel}{progress}{draws}{aim}{compose}{shortcut}{}",
+                    "belt-{}:{sel}{progress}{draws}{aim}{compose}{shortcut}{replan}{}",
                     model.name(),
                     hold_suffix(*hold)
                 )
@@ -359,6 +377,7 @@ pub fn run_one(
             aim_draws,
             compose,
             shortcut,
+            replans,
             hold,
         } => {
             let settings = PlanSettings {
@@ -381,7 +400,19 @@ pub fn run_one(
             rec.cost = Some(plan.cost);
             rec.search_size = Some(plan.nodes);
             if plan.solved {
-                let v = execute(&problem, policy, &plan.edges, hold, cfg.replays, seed)?;
+                let v = if replans > 0 {
+                    let replanner = Replanner {
+                        models,
+                        settings: &settings,
+                        replans: replans as usize,
+                    };
+                    execute_replanning(&problem, &plan.edges, hold, replanner, cfg.replays, seed)?
+                        .into_iter()
+                        .map(|x| x.success)
+                        .collect()
+                } else {
+                    execute(&problem, policy, &plan.edges, hold, cfg.replays, seed)?
+                };
                 rec.replays = v.len();
                 rec.successes = v.iter().filter(|&&b| b).count();
             }

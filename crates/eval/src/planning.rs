@@ -686,9 +686,24 @@ pub fn plan_chain(
     models: &Models,
     settings: &PlanSettings,
 ) -> Result<PlanOutput> {
-    let policy = models.policy.clone();
     let mut env = Playground::new()?;
     let root = problem.reset(&mut env)?;
+    let progress = problem.detector().start(&root);
+    plan_chain_from(problem, models, settings, root, progress)
+}
+
+/// Plans the rest of `problem` from `root`, a state whose trajectory from the problem's start
+/// has made `progress` (the chain detector's, over that whole trajectory): a replan in the
+/// middle of an execution ([`execute_replanning`]). The plan's states start at `root`; its
+/// success is the whole chain's.
+pub fn plan_chain_from(
+    problem: &ChainProblem,
+    models: &Models,
+    settings: &PlanSettings,
+    root: PgState,
+    progress: ChainProgress,
+) -> Result<PlanOutput> {
+    let policy = models.policy.clone();
     let mut propagator = models.propagator(settings.model)?;
     let sampler = if settings.compose {
         propagator = Box::new(ComposingPropagator { inner: propagator });
@@ -719,8 +734,9 @@ pub fn plan_chain(
         selector,
         problem.detector(),
     )?
-    .plan_aimed(
-        root.clone(),
+    .plan_aimed_from(
+        root,
+        progress,
         &mut rng,
         |s: &PgState, progress, task: &PgTask| {
             aims_at_next_task(&detector, progress, &s.obs, &task.composed(&s.obs32).goal)
@@ -893,8 +909,10 @@ pub struct Executed {
     /// The trajectory, root first.
     pub states: Vec<[f64; OBS_DIM]>,
     /// The index in `states` of each executed edge's end state (fewer than the plan's edges
-    /// when the simulation became unstable).
+    /// when the simulation became unstable; with replanning, of the edges as executed).
     pub edge_ends: Vec<usize>,
+    /// Replans during the execution ([`execute_replanning`]; 0 otherwise).
+    pub replans: usize,
 }
 
 /// [`execute`], also returning each execution's trajectory (root first; an execution that
@@ -913,6 +931,57 @@ pub fn execute_traced(
     replays: usize,
     seed: u64,
 ) -> Result<Vec<Executed>> {
+    run_plan(problem, policy, edges, hold, None, replays, seed)
+}
+
+/// How [`execute_replanning`] plans again: with these models and settings, at most `replans`
+/// times per execution.
+#[derive(Clone, Copy)]
+pub struct Replanner<'a> {
+    /// The models of the plan.
+    pub models: &'a Models,
+    /// The plan's settings (each replan draws its own seed; replans never shortcut).
+    pub settings: &'a PlanSettings,
+    /// Replans per execution at most.
+    pub replans: usize,
+}
+
+/// [`execute_traced`] closed loop in plans (not in the paper, which executes its plan open
+/// loop): where an edge aimed at the chain's next task ends without it done, or the plan's
+/// edges run out before the chain is done, BELT plans the rest of the chain again from where
+/// the execution stands ([`plan_chain_from`], the chain detector's progress carried over),
+/// at most `replanner.replans` times per execution, and the execution goes on with the new
+/// plan (a replan that finds no solution leaves the old edges in place). Each replan's seed is
+/// drawn from the execution's own random stream, so executions stay reproducible.
+pub fn execute_replanning(
+    problem: &ChainProblem,
+    edges: &[PlanEdge],
+    hold: u32,
+    replanner: Replanner<'_>,
+    replays: usize,
+    seed: u64,
+) -> Result<Vec<Executed>> {
+    let policy = replanner.models.policy.clone();
+    run_plan(
+        problem,
+        &policy,
+        edges,
+        hold,
+        Some(replanner),
+        replays,
+        seed,
+    )
+}
+
+fn run_plan(
+    problem: &ChainProblem,
+    policy: &Policy,
+    edges: &[PlanEdge],
+    hold: u32,
+    replanner: Option<Replanner<'_>>,
+    replays: usize,
+    seed: u64,
+) -> Result<Vec<Executed>> {
     if hold == 0 {
         return Err(EvalError::Parameter {
             name: "hold",
@@ -920,12 +989,34 @@ pub fn execute_traced(
             accepted: "an integer >= 1 (1: each edge runs its planned duration)",
         });
     }
+    let judge_aim = hold > 1 || replanner.is_some();
     replay(problem, replays, seed, |env, detector, rng| {
         let root = problem.reset(env)?;
         let mut traj = vec![root.obs];
         let mut progress = detector.start(&root.obs);
         let mut edge_ends = Vec::with_capacity(edges.len());
-        for e in edges {
+        let mut plan = edges.to_vec();
+        let (mut k, mut replans, mut stuck) = (0, 0, false);
+        loop {
+            let unfinished = progress.next < problem.tasks.len();
+            if let Some(r) = replanner
+                .filter(|r| replans < r.replans && unfinished && (stuck || k >= plan.len()))
+            {
+                replans += 1;
+                let last = traj.last().copied().unwrap_or(root.obs);
+                let here = PgState::new(last, Some(Arc::new(env.save())));
+                let settings = PlanSettings {
+                    seed: rng.random(),
+                    shortcut: false,
+                    ..r.settings.clone()
+                };
+                let again = plan_chain_from(problem, r.models, &settings, here, progress.clone())?;
+                if again.solved {
+                    (plan, k) = (again.edges, 0);
+                }
+            }
+            let Some(e) = plan.get(k) else { break };
+            k += 1;
             let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
             let before = progress.next;
@@ -937,7 +1028,7 @@ pub fn execute_traced(
             } else {
                 (e.task.goal.clone(), e.z.clone())
             };
-            let aims = hold > 1 && aims_at_next_task(detector, &progress, &last, &goal);
+            let aims = judge_aim && aims_at_next_task(detector, &progress, &last, &goal);
             let steps = if aims {
                 e.steps.saturating_mul(hold)
             } else {
@@ -952,14 +1043,17 @@ pub fn execute_traced(
                     success: false,
                     states: traj,
                     edge_ends,
+                    replans,
                 });
             }
             edge_ends.push(traj.len() - 1);
+            stuck = aims && progress.next == before;
         }
         Ok(Executed {
             success: detector.check_whole(&traj),
             states: traj,
             edge_ends,
+            replans,
         })
     })
 }

@@ -10,8 +10,8 @@ use belt_eval::baselines::{CemConfig, cem, scripted_goals};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
-    ChainProblem, GoalBank, ModelKind, Models, PgTask, PlanEdge, PlanSettings, SimPropagator,
-    aims_at_next_task, execute, execute_traced, plan_chain,
+    ChainProblem, GoalBank, ModelKind, Models, PgTask, PlanEdge, PlanSettings, Replanner,
+    SimPropagator, aims_at_next_task, execute, execute_replanning, execute_traced, plan_chain,
 };
 use belt_eval::report::report;
 use belt_learn::{Policy, Tdc};
@@ -190,6 +190,44 @@ fn aimed_plans_expand_goals_that_would_complete_the_next_task() {
 }
 
 #[test]
+fn replanning_executions_plan_again_where_the_plan_runs_out() {
+    let m = models();
+    let problem = ChainProblem::new(vec![Task::OpenDrawer], 3).unwrap();
+    let settings = PlanSettings {
+        model: ModelKind::Sim,
+        selector: SelectorKind::Tdc { d_cutoff: 64.0 },
+        compose: true,
+        shortcut: false,
+        planner: PlannerConfig {
+            aim_draws: 400,
+            ..small_planner()
+        },
+        seed: 5,
+    };
+    let replanner = |replans| Replanner {
+        models: &m,
+        settings: &settings,
+        replans,
+    };
+    // No replans: the execution of an empty plan is the start alone, as without a replanner.
+    let none = execute_replanning(&problem, &[], 3, replanner(0), 2, 7).unwrap();
+    let plain = execute_traced(&problem, &m.policy, &[], 3, 2, 7).unwrap();
+    assert_eq!(none, plain);
+    assert!(none.iter().all(|x| x.states.len() == 1 && x.replans == 0));
+    // An empty plan runs out at once: every execution plans from the start, at most twice,
+    // and moves once a replan solves the chain.
+    let a = execute_replanning(&problem, &[], 3, replanner(2), 2, 7).unwrap();
+    let b = execute_replanning(&problem, &[], 3, replanner(2), 2, 7).unwrap();
+    assert_eq!(a, b);
+    for x in &a {
+        assert!((1..=2).contains(&x.replans), "{} replans", x.replans);
+        let detector = problem.detector();
+        assert_eq!(x.success, detector.check_whole(&x.states));
+    }
+    assert!(a.iter().any(|x| x.states.len() > 1), "no replan moved");
+}
+
+#[test]
 fn method_names_round_trip_and_bad_ones_are_refused() {
     for s in [
         "belt-sim:tdc64",
@@ -204,6 +242,7 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task:tdc64+compose+shortcut+hold2",
         "belt-task:tdc64+progress+aim100+compose+hold16",
         "belt-sim:l2+draws4+aim8",
+        "belt-task:tdc64+progress+aim100+compose+replan4+hold16",
         "cem-task+hold2",
         "chain-lmp+hold3",
         "cem-sim",
@@ -242,6 +281,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task+aim4+aim8",
         "cem-task+aim4",
         "chain-lmp+aim2",
+        "belt-task+replan0",
+        "cem-task+replan2",
     ] {
         let e = Method::parse(bad, 64.0).unwrap_err().to_string();
         assert!(e.contains("belt-sim"), "{bad}: {e}");
