@@ -1,7 +1,8 @@
 //! BELT on the playground with the committed models (`models/`): one plan of the paper's
 //! example chain with 2,500 samples and the task model (DESIGN §7: ≤ 0.5 s), the same with the
 //! action model, and a 250-sample simulator plan (MuJoCo + policy per step; a 2,500-sample plan
-//! costs about ten times that).
+//! costs about ten times that); and the task-model plan with the options that are not in the
+//! paper (progress-first selection, 100 aim draws, composed tasks).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -43,18 +44,26 @@ fn bench(c: &mut Criterion) {
     let problem = ChainProblem::new(chain, 2).expect("chain");
     let mut g = c.benchmark_group("belt_plan");
     g.sample_size(10);
-    for (name, model, samples) in [
-        ("task_model_2500", ModelKind::Task, 2500),
-        ("action_model_2500", ModelKind::Action, 2500),
-        ("simulator_250", ModelKind::Sim, 250),
+    for (name, model, samples, aimed) in [
+        ("task_model_2500", ModelKind::Task, 2500, false),
+        ("action_model_2500", ModelKind::Action, 2500, false),
+        ("simulator_250", ModelKind::Sim, 250, false),
+        (
+            "task_model_2500_progress_aim100_compose",
+            ModelKind::Task,
+            2500,
+            true,
+        ),
     ] {
         let settings = PlanSettings {
             model,
             selector: SelectorKind::Tdc { d_cutoff: 64.0 },
-            compose: false,
+            compose: aimed,
             shortcut: false,
             planner: PlannerConfig {
                 samples,
+                progress_first: aimed,
+                aim_draws: if aimed { 100 } else { 1 },
                 ..PlannerConfig::default()
             },
             seed: 0,
