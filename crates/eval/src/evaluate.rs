@@ -302,6 +302,10 @@ pub struct EvalRecord {
     /// the field existed). A rerun into the same file must use the same policy.
     #[serde(default)]
     pub policy: Option<String>,
+    /// Mean replans per execution, for a method that replans (`+replan<r>`; written only
+    /// there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replans: Option<f64>,
 }
 
 fn chain4() -> usize {
@@ -365,6 +369,7 @@ pub fn run_one(
         plan_seconds: None,
         cost: None,
         search_size: None,
+        replans: None,
         policy: Some(models.policy.config().weights_hash.clone()),
     };
     let policy = &models.policy;
@@ -406,10 +411,17 @@ pub fn run_one(
                         settings: &settings,
                         replans: replans as usize,
                     };
-                    execute_replanning(&problem, &plan.edges, hold, replanner, cfg.replays, seed)?
-                        .into_iter()
-                        .map(|x| x.success)
-                        .collect()
+                    let x = execute_replanning(
+                        &problem,
+                        &plan.edges,
+                        hold,
+                        replanner,
+                        cfg.replays,
+                        seed,
+                    )?;
+                    let total: usize = x.iter().map(|e| e.replans).sum();
+                    rec.replans = Some(total as f64 / x.len().max(1) as f64);
+                    x.into_iter().map(|e| e.success).collect()
                 } else {
                     execute(&problem, policy, &plan.edges, hold, cfg.replays, seed)?
                 };

@@ -224,11 +224,9 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         .collect();
     let mut bias = Vec::new();
     for (method, chains) in &by {
-        // The bias figure compares the paper's selection rules; `+progress` is not one.
-        let Some(rest) = method
-            .strip_prefix("belt-")
-            .filter(|r| !r.ends_with("+progress"))
-        else {
+        // The bias figure compares the paper's selection rules; a method with options that are
+        // not in the paper (`+progress`, `+aim<n>`, `+compose`, `+hold<h>`, ...) is not one.
+        let Some(rest) = method.strip_prefix("belt-").filter(|r| !r.contains('+')) else {
             continue;
         };
         let Some((model, sel)) = rest.split_once(':') else {
@@ -498,6 +496,7 @@ mod tests {
             cost: None,
             search_size: None,
             policy: None,
+            replans: None,
         }
     }
 
@@ -538,5 +537,29 @@ mod tests {
             rep.markdown()
                 .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
         );
+    }
+
+    #[test]
+    fn the_bias_figure_keeps_the_papers_selection_rules_only() {
+        let recs: Vec<EvalRecord> = [
+            "belt-task:tdc16",
+            "belt-task:l2",
+            "belt-task:tdc64+progress",
+            "belt-task:tdc64+progress+aim100+compose+hold16",
+            "belt-task:tdc64+hold3",
+            "chain-lmp",
+        ]
+        .iter()
+        .map(|m| rec(m, 0, Some(true), 1))
+        .collect();
+        let rep = report(&recs).unwrap();
+        let points: Vec<(&str, Option<f64>)> = rep
+            .bias
+            .iter()
+            .map(|b| (b.selector.as_str(), b.d_cutoff))
+            .collect();
+        assert_eq!(points, [("l2", None), ("tdc", Some(16.0))]);
+        // Every method still has its Table 1 row.
+        assert_eq!(rep.table1.len(), 6);
     }
 }
