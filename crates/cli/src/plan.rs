@@ -160,10 +160,10 @@ pub struct PlanArgs {
     /// draw takes the nearest node. 1 (the default) expands towards every goal drawn.
     #[arg(long, default_value_t = 1)]
     goal_draws: u32,
-    /// Goal bias (not in the paper): draw up to this many goals per iteration while the
-    /// drawn goal (composed at the selected node with `--compose`), fed to the chain detector
-    /// after the node's state, would not complete the chain's next task there; the last draw
-    /// is expanded whatever it aims at. 1 (the default) expands towards every goal drawn.
+    /// Goal bias (not in the paper): for each selected node, draw up to this many goals until
+    /// one (composed at the node with `--compose`), fed to the chain detector after the node's
+    /// state, would complete the chain's next task there; where none would, the first drawn
+    /// is expanded. 1 (the default) expands towards every goal drawn.
     #[arg(long, default_value_t = 1)]
     aim_draws: u32,
     /// Composed tasks (not in the paper): each edge's goal keeps the objects of the edge's

@@ -42,8 +42,9 @@ pub struct PlannerConfig {
     /// Tasks drawn per iteration at most for the selected node (selected once, for the first
     /// draw) until one aims at the task's next step from there, as [`Belt::plan_aimed`]'s
     /// `aims` judges it (a cheap test before any rollout, e.g. the detector fed the goal);
-    /// that one is expanded, or where none aims the first, so the tree still explores. 1 (the default, the paper, which
-    /// does not goal-bias) expands towards every drawn goal; [`Belt::plan`] never judges aim.
+    /// that one is expanded, or where none aims the first, so the tree still explores. 1 (the
+    /// default, the paper, which does not goal-bias) expands towards every drawn goal;
+    /// [`Belt::plan`] never judges aim.
     pub aim_draws: u32,
 }
 

@@ -998,12 +998,12 @@ fn run_plan(
         let mut plan = edges.to_vec();
         let (mut k, mut replans, mut stuck) = (0, 0, false);
         loop {
+            let last = traj.last().copied().unwrap_or(root.obs);
             let unfinished = progress.next < problem.tasks.len();
             if let Some(r) = replanner
                 .filter(|r| replans < r.replans && unfinished && (stuck || k >= plan.len()))
             {
                 replans += 1;
-                let last = traj.last().copied().unwrap_or(root.obs);
                 let here = PgState::new(last, Some(Arc::new(env.save())));
                 let settings = PlanSettings {
                     seed: rng.random(),
@@ -1017,7 +1017,6 @@ fn run_plan(
             }
             let Some(e) = plan.get(k) else { break };
             k += 1;
-            let last = traj.last().copied().unwrap_or(root.obs);
             let start: Vec<f32> = last.iter().map(|&v| v as f32).collect();
             let before = progress.next;
             // A composed task is composed where the edge really starts, its latent drawn there.
