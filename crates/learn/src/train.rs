@@ -102,8 +102,13 @@ pub struct TrainConfig {
     /// GCBC's actions; the latent's weights still get gradients) and plan recognition and
     /// proposal start fresh; for a Play-GCBC the whole policy starts from the old one (a
     /// second training phase, e.g. with a decaying learning rate; the optimiser and the
-    /// weight average start afresh). The GCBC must have the same sizes and options and have
-    /// been trained on the same data. `None`: everything from the seed.
+    /// weight average start afresh). The GCBC must have the same sizes and options (or fewer
+    /// hidden units: the decoder is then widened from it and computes the same actions at
+    /// the start) and have
+    /// been trained on this run's data or on its first folders (a second phase may add a
+    /// corrective round; the validation split is drawn over all of this run's episodes, so
+    /// with added folders some validation episodes were the init's training episodes).
+    /// `None`: everything from the seed.
     pub init_decoder: Option<PathBuf>,
     /// Clip the global gradient norm to this (0 = off).
     pub grad_clip: f64,
@@ -1234,6 +1239,16 @@ pub fn train_on_data(
     })
 }
 
+/// Whether a run on `data_hash` may start from a policy trained on `init_hash`: the same
+/// data, or this run's data folders begin with the init's (data hashes join the folders'
+/// hashes with `+` in `--data` order), e.g. a second phase on play and a new corrective round.
+fn extends_data(data_hash: &str, init_hash: &str) -> bool {
+    data_hash == init_hash
+        || data_hash
+            .strip_prefix(init_hash)
+            .is_some_and(|rest| rest.starts_with('+'))
+}
+
 /// Copies a trained Play-GCBC's decoder into a fresh Play-LMP's or Play-GCBC's (see
 /// [`TrainConfig::init_decoder`]) and returns the GCBC's state normaliser.
 fn warm_start_decoder(
@@ -1245,8 +1260,8 @@ fn warm_start_decoder(
 ) -> Result<Normalizer> {
     let bad = |reason: String| {
         LearnError::Config(format!(
-            "init_decoder `{}`: {reason}; it must be a Play-GCBC folder trained on the same data \
-             with the same sizes and options as this policy",
+            "init_decoder `{}`: {reason}; it must be a Play-GCBC folder with the same sizes and options \
+             as this policy, trained on this run's data or on its first data folders",
             dir.display()
         ))
     };
@@ -1259,9 +1274,15 @@ fn warm_start_decoder(
         latent_dim: 0,
         ..dims.clone()
     };
-    if old.dims.decoder_input() != gcbc_like.decoder_input()
+    // A wider decoder than the GCBC's is widened from it ([`embed`]); any other size differs.
+    let widened = ModelDims {
+        hidden: old.dims.hidden,
+        ..gcbc_like.clone()
+    };
+    if old.dims.decoder_input() != widened.decoder_input()
         || old.dims.head_dim() != dims.head_dim()
-        || (old.dims.hidden, old.dims.layers) != (dims.hidden, dims.layers)
+        || old.dims.hidden > dims.hidden
+        || old.dims.layers != dims.layers
         || old.dims.state_dim != s
     {
         return Err(bad(format!(
@@ -1269,7 +1290,7 @@ fn warm_start_decoder(
             old.dims, dims
         )));
     }
-    if old.data_hash != data_hash {
+    if !extends_data(data_hash, &old.data_hash) {
         return Err(bad(format!(
             "it was trained on data {} and this run's data is {data_hash}",
             old.data_hash
@@ -1312,6 +1333,11 @@ fn warm_start_decoder(
         } else {
             src
         };
+        let value = if value.dims() != var.dims() && old.dims.hidden < dims.hidden {
+            embed(&value, var.as_tensor())?
+        } else {
+            value
+        };
         if value.dims() != var.dims() {
             return Err(bad(format!(
                 "tensor `{name}` is {:?}, expected {:?}",
@@ -1322,6 +1348,33 @@ fn warm_start_decoder(
         var.set(&value)?;
     }
     Normalizer::from_tensors(&map, s, &path)
+}
+
+/// Widens a trained layer into a larger fresh one so that the network computes what the
+/// trained one did: `src` (`[out0, in0]` weights or `[out0]` biases) is copied into the
+/// leading block of `fresh` (`[out1, in1]` / `[out1]`, out0 <= out1, in0 <= in1), the trained
+/// units' weights from the new inputs are zero, and the new units keep their fresh
+/// initialisation (their outputs reach the trained units only through weights that start at
+/// zero, and the gradient grows those).
+fn embed(src: &Tensor, fresh: &Tensor) -> Result<Tensor> {
+    let dev = fresh.device();
+    match (src.dims(), fresh.dims()) {
+        (&[o0], &[o1]) if o0 <= o1 => {
+            let mut v = fresh.to_vec1::<f32>()?;
+            v[..o0].copy_from_slice(&src.to_vec1::<f32>()?);
+            Ok(Tensor::from_vec(v, o1, dev)?)
+        }
+        (&[o0, i0], &[o1, i1]) if o0 <= o1 && i0 <= i1 => {
+            let mut v = fresh.to_vec2::<f32>()?;
+            for (row, old) in v.iter_mut().zip(src.to_vec2::<f32>()?) {
+                row[..i0].copy_from_slice(&old);
+                row[i0..].fill(0.0);
+            }
+            Ok(Tensor::from_vec(v.concat(), (o1, i1), dev)?)
+        }
+        // Shapes that cannot be embedded are reported by the caller's size check.
+        _ => Ok(src.clone()),
+    }
 }
 
 fn check_resume(dir: &Path, old: &CheckpointConfig, new: &CheckpointConfig) -> Result<()> {
@@ -1371,6 +1424,18 @@ mod tests {
 
     /// The average starts at the initial weights, warms up as (1 + t) / (10 + t), then moves
     /// by (1 - decay) of the gap per step; a decay outside (0, 1) is refused by name.
+    #[test]
+    fn a_warm_start_accepts_its_own_data_or_data_that_adds_folders_after_it() {
+        assert!(extends_data("aa+bb", "aa+bb"));
+        assert!(extends_data("aa+bb+cc", "aa+bb"));
+        // Another folder order, a different first folder, or a longer hash that merely
+        // starts with the init's characters is other data.
+        assert!(!extends_data("bb+aa+cc", "aa+bb"));
+        assert!(!extends_data("aa", "aa+bb"));
+        assert!(!extends_data("aa+bbx", "aa+bb"));
+        assert!(!extends_data("aa+bbx+cc", "aa+bb"));
+    }
+
     #[test]
     fn the_weight_average_follows_its_formula() {
         let var = Var::from_vec(vec![0f32, 2.0], 2, &Device::Cpu).unwrap();

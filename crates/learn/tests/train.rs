@@ -482,6 +482,23 @@ fn a_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
         (g2 - gcbc_val).abs() < 0.02,
         "second phase {g2}, gcbc {gcbc_val}"
     );
+
+    // A wider GCBC started from it is widened from it: it too starts at its loss, where a
+    // fresh network of that width starts far above it.
+    let wider = |init: Option<&Path>| TrainConfig {
+        hidden: 128,
+        lr: 1e-9,
+        init_decoder: init.map(Path::to_path_buf),
+        ..tiny(Arch::Gcbc, 20)
+    };
+    let w_dir = tmp.path().join("wider");
+    train_on_data(&wider(Some(&gcbc)), &data, &w_dir, go()).unwrap();
+    let w = csv_val_losses(&w_dir)[0];
+    let w_fresh_dir = tmp.path().join("wider-fresh");
+    train_on_data(&wider(None), &data, &w_fresh_dir, go()).unwrap();
+    let w_fresh = csv_val_losses(&w_fresh_dir)[0];
+    assert!((w - gcbc_val).abs() < 0.02, "widened {w}, gcbc {gcbc_val}");
+    assert!(w_fresh > gcbc_val + 1.0, "fresh {w_fresh}, gcbc {gcbc_val}");
 }
 
 /// `configure_sampling` rewrites policy.json alone; the loaded policy then draws with the
