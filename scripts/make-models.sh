@@ -4,7 +4,8 @@
 #   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
 #   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
 #   play + every round's corrections (DAgger-style aggregation, docs/policy.md); the last
-#   round's GCBC trained on to GCBC_STEPS steps                -> models/policy-gcbc
+#   round's GCBC trained on to GCBC_STEPS steps, then a second phase with goals at most 128
+#   steps ahead (~9 min)                                       -> models/policy-gcbc
 #   Play-LMP on the same pooled data, its decoder started from that GCBC -> models/policy
 #   D_pi: 20,000 rollouts of the GCBC (BELT's default policy)  -> out/rollouts
 #   temporal distance classifier (play + D_pi)                 -> models/tdc
@@ -53,6 +54,10 @@ if [ ! -d out/train-gcbc ]; then
   mv out/train-gcbc.partial out/train-gcbc
 fi
 "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --steps "$GCBC_STEPS" --data "$data" --out out/train-gcbc --seed 0
+# Its second phase, from out/train-gcbc, with goals at most 128 steps ahead (fewer windows that
+# reach back into the skill before the goal's; models/train-gcbc-phase2.toml): 0.739 against
+# 0.667 on the goal-reaching benchmark (docs/policy.md).
+"$BELT" train policy --arch gcbc --config models/train-gcbc-phase2.toml --data "$data" --out out/train-gcbc-phase2 --seed 0
 install_model() { # run-folder model-subfolder destination
   rm -rf "$3"
   cp -r "$1/$2" "$3"
@@ -65,7 +70,7 @@ install_model() { # run-folder model-subfolder destination
 # 0.639 / 0.603 drawing as learned; the Play-LMP retrained with its plan proposal learning
 # below the KL floor (2026-12-16): 0.594 (docs/policy.md).
 NOISE_SCALE=${NOISE_SCALE:-0.25}
-install_model out/train-gcbc policy models/policy-gcbc
+install_model out/train-gcbc-phase2 policy models/policy-gcbc
 "$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
 # D_pi from the policy BELT plans with by default, the GCBC as installed (goals are its tasks).
