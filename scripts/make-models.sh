@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate every default model from fixed seeds (~2 h on 2 cores; GCBC ~45 min, Play-LMP ~32 min):
+# Regenerate every default model from fixed seeds (~2.5 h on 2 cores; GCBC ~55 min, Play-LMP ~33 min):
 #   play data (900 simulated minutes)                          -> out/play  (not committed)
 #   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
 #   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
@@ -67,8 +67,8 @@ install_model() { # run-folder model-subfolder destination
 # The shipped policies draw their actions with each logistic's scale a quarter of the learned
 # one (`belt policy configure`; training and the corrective rounds sample as learned):
 # 0.667 / 0.639 on the benchmark for the GCBC / Play-LMP as shipped on 2026-12-15, against
-# 0.639 / 0.603 drawing as learned; the Play-LMP retrained with its plan proposal learning
-# below the KL floor (2026-12-16): 0.594 (docs/policy.md).
+# 0.639 / 0.603 drawing as learned; since 2026-12-17 (the GCBC's second phase, goals at most
+# 128 steps ahead) 0.739 / 0.647 (docs/policy.md).
 NOISE_SCALE=${NOISE_SCALE:-0.25}
 install_model out/train-gcbc-phase2 policy models/policy-gcbc
 "$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
