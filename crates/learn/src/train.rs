@@ -104,11 +104,10 @@ pub struct TrainConfig {
     /// second training phase, e.g. with a decaying learning rate; the optimiser and the
     /// weight average start afresh). The GCBC must have the same sizes and options (or fewer
     /// hidden units: the decoder is then widened from it and computes the same actions at
-    /// the start) and have
-    /// been trained on this run's data or on its first folders (a second phase may add a
-    /// corrective round; the validation split is drawn over all of this run's episodes, so
-    /// with added folders some validation episodes were the init's training episodes).
-    /// `None`: everything from the seed.
+    /// the start) and have been trained on this run's data or on its first folders (a second
+    /// phase may add a corrective round; the validation split is drawn over all of this
+    /// run's episodes, so with added folders some validation episodes were the init's
+    /// training episodes). `None`: everything from the seed.
     pub init_decoder: Option<PathBuf>,
     /// Clip the global gradient norm to this (0 = off).
     pub grad_clip: f64,
@@ -1275,11 +1274,7 @@ fn warm_start_decoder(
         ..dims.clone()
     };
     // A wider decoder than the GCBC's is widened from it ([`embed`]); any other size differs.
-    let widened = ModelDims {
-        hidden: old.dims.hidden,
-        ..gcbc_like.clone()
-    };
-    if old.dims.decoder_input() != widened.decoder_input()
+    if old.dims.decoder_input() != gcbc_like.decoder_input()
         || old.dims.head_dim() != dims.head_dim()
         || old.dims.hidden > dims.hidden
         || old.dims.layers != dims.layers
@@ -1422,8 +1417,6 @@ pub fn progress_bar(steps: usize) -> impl FnMut(&TrainProgress) -> ControlFlow<(
 mod tests {
     use super::*;
 
-    /// The average starts at the initial weights, warms up as (1 + t) / (10 + t), then moves
-    /// by (1 - decay) of the gap per step; a decay outside (0, 1) is refused by name.
     #[test]
     fn a_warm_start_accepts_its_own_data_or_data_that_adds_folders_after_it() {
         assert!(extends_data("aa+bb", "aa+bb"));
@@ -1436,6 +1429,8 @@ mod tests {
         assert!(!extends_data("aa+bbx+cc", "aa+bb"));
     }
 
+    /// The average starts at the initial weights, warms up as (1 + t) / (10 + t), then moves
+    /// by (1 - decay) of the gap per step; a decay outside (0, 1) is refused by name.
     #[test]
     fn the_weight_average_follows_its_formula() {
         let var = Var::from_vec(vec![0f32, 2.0], 2, &Device::Cpu).unwrap();
