@@ -376,6 +376,9 @@ pub(crate) struct KlTerm {
     pub(crate) beta: f64,
     pub(crate) balance: Option<f64>,
     pub(crate) free_nats: f64,
+    /// Fraction of the batch's windows whose decoder samples get a plan drawn from the plan
+    /// proposal instead of the recogniser (see [`plan_samples`]).
+    pub(crate) prior_fraction: f64,
 }
 
 pub(crate) struct Loss {
@@ -450,6 +453,7 @@ impl Model {
             beta,
             balance,
             free_nats,
+            prior_fraction,
         } = term;
         let z = self.dims.z_dim();
         let (dec_in, kl, kl_train) = match (&self.encoder, &self.prior) {
@@ -463,7 +467,9 @@ impl Model {
                 let p = prior.forward(prior_in)?;
                 let (mu_q, lv_q) = split_gaussian(&q, z)?;
                 let (mu_p, lv_p) = split_gaussian(&p, z)?;
-                let zs = (&mu_q + (lv_q.affine(0.5, 0.0)?.exp()? * eps)?)?;
+                let windows = mu_q.dim(0)?;
+                let from_prior = (prior_fraction * windows as f64).round() as usize;
+                let zs = plan_samples(&mu_q, &lv_q, &mu_p, &lv_p, eps, from_prior)?;
                 let (kl, kl_train, to_prior) = match balance {
                     None => {
                         let kl = gaussian_kl(&mu_q, &lv_q, &mu_p, &lv_p)?;
@@ -531,6 +537,41 @@ pub(crate) const LOGVAR_MIN: f32 = -10.0;
 pub(crate) const LOGVAR_MAX: f32 = 4.0;
 /// Lower bound of the logistic log-scales (as in PixelCNN++).
 pub(crate) const LOG_SCALE_MIN: f32 = -7.0;
+
+/// Reparameterised plan samples, one per window: the first `from_prior` rows from the plan
+/// proposal `N(mu_p, exp(lv_p))`, the rest from the plan recogniser `N(mu_q, exp(lv_q))`, both
+/// with the noise `eps`. Windows are drawn independently, so the first rows are a random
+/// subset. A decoder trained on proposal plans learns to act on the plans it is given at test
+/// time, and the proposal gets the action loss's gradient through them.
+fn plan_samples(
+    mu_q: &Tensor,
+    lv_q: &Tensor,
+    mu_p: &Tensor,
+    lv_p: &Tensor,
+    eps: &Tensor,
+    from_prior: usize,
+) -> Result<Tensor> {
+    let draw = |mu: &Tensor, lv: &Tensor| -> Result<Tensor> {
+        Ok((mu + (lv.affine(0.5, 0.0)?.exp()? * eps)?)?)
+    };
+    let n = mu_q.dim(0)?;
+    let from_prior = from_prior.min(n);
+    if from_prior == 0 {
+        return draw(mu_q, lv_q);
+    }
+    let zp = draw(mu_p, lv_p)?;
+    if from_prior == n {
+        return Ok(zp);
+    }
+    let zq = draw(mu_q, lv_q)?;
+    Ok(Tensor::cat(
+        &[
+            zp.narrow(0, 0, from_prior)?,
+            zq.narrow(0, from_prior, n - from_prior)?,
+        ],
+        0,
+    )?)
+}
 
 fn split_gaussian(t: &Tensor, z: usize) -> Result<(Tensor, Tensor)> {
     let mu = t.narrow(1, 0, z)?;
@@ -762,6 +803,45 @@ mod tests {
             let above = free_nats_floor(&kl, train.clone(), &to_prior, 0.0).unwrap();
             let (gb, ga) = (grad_norms(&below)[1], grad_norms(&above)[1]);
             assert!((gb - ga).abs() < 1e-6 * ga.max(1.0), "{gb} vs {ga}");
+        }
+    }
+
+    /// Plan samples: the first rows come from the proposal, the rest from the recogniser, and
+    /// each part's gradient reaches only its own distribution's rows.
+    #[test]
+    fn plan_samples_draw_the_first_windows_from_the_proposal() {
+        let dev = Device::Cpu;
+        let var = |v: Vec<f32>| {
+            candle_core::Var::from_tensor(&Tensor::from_vec(v, (3, 2), &dev).unwrap()).unwrap()
+        };
+        let mu_q = var(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        let mu_p = var(vec![-1.0, -2.0, -3.0, -4.0, -5.0, -6.0]);
+        let lv_q = Tensor::zeros((3, 2), DType::F32, &dev).unwrap();
+        let lv_p = Tensor::full(2.0f32.ln() * 2.0, (3, 2), &dev).unwrap(); // sigma 2
+        let eps = Tensor::full(0.5f32, (3, 2), &dev).unwrap();
+        for k in [0usize, 1, 3, 5] {
+            let z = plan_samples(&mu_q, &lv_q, &mu_p, &lv_p, &eps, k).unwrap();
+            let rows = z.to_vec2::<f32>().unwrap();
+            for (i, row) in rows.iter().enumerate() {
+                let from_prior = i < k;
+                for (j, &v) in row.iter().enumerate() {
+                    let m = (2 * i + j + 1) as f32;
+                    let want = if from_prior { -m + 2.0 * 0.5 } else { m + 0.5 };
+                    assert!((v - want).abs() < 1e-5, "k {k} ({i}, {j}): {v} vs {want}");
+                }
+            }
+            let g = z.sum_all().unwrap().backward().unwrap();
+            let grad_rows = |v: &candle_core::Var| -> Vec<f32> {
+                g.get(v)
+                    .map(|t| t.sum(1).unwrap().to_vec1::<f32>().unwrap())
+                    .unwrap_or_else(|| vec![0.0; 3])
+            };
+            let (gq, gp) = (grad_rows(&mu_q), grad_rows(&mu_p));
+            for i in 0..3 {
+                let from_prior = i < k;
+                assert_eq!(gp[i] > 0.0, from_prior, "k {k} row {i}: proposal {gp:?}");
+                assert_eq!(gq[i] > 0.0, !from_prior, "k {k} row {i}: recogniser {gq:?}");
+            }
         }
     }
 

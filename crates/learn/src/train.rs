@@ -75,6 +75,13 @@ pub struct TrainConfig {
     /// fitted to the recogniser, since the policy draws its plans from it at test time.
     /// 0 (the default): the plain KL.
     pub free_nats: f64,
+    /// Fraction of each batch's windows (LMP) whose actions are reconstructed from a plan
+    /// drawn from the plan proposal `p(z | x_0, x_g)` instead of the plan recogniser: the
+    /// decoder then also learns to act on the plans it is given at test time, and the
+    /// proposal is trained by the action loss through them as well as by the KL. Not in
+    /// Learning from Play; the validation loss is computed the same way. 0 (the default):
+    /// every plan from the recogniser.
+    pub prior_fraction: f64,
     /// Shortest relabeled window.
     pub window_min: usize,
     /// Longest relabeled window.
@@ -153,6 +160,7 @@ impl Default for TrainConfig {
             beta: 0.01,
             kl_balance: None,
             free_nats: 0.0,
+            prior_fraction: 0.0,
             window_min: 32,
             window_max: 64,
             batch: 64,
@@ -182,6 +190,7 @@ impl TrainConfig {
             beta: self.beta,
             balance: self.kl_balance,
             free_nats: self.free_nats,
+            prior_fraction: self.prior_fraction,
         }
     }
 
@@ -280,6 +289,18 @@ impl TrainConfig {
             return bad(format!(
                 "free_nats must be a finite number of nats >= 0, got {}",
                 self.free_nats
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.prior_fraction) {
+            return bad(format!(
+                "prior_fraction must be a fraction of the batch's windows in [0, 1], got {}",
+                self.prior_fraction
+            ));
+        }
+        if self.prior_fraction > 0.0 && self.arch != Arch::Lmp {
+            return bad(format!(
+                "prior_fraction {} applies to the Play-LMP's latent plans; arch {:?} has none",
+                self.prior_fraction, self.arch
             ));
         }
         if !(0.0..1.0).contains(&self.val_fraction) {
@@ -1525,6 +1546,32 @@ mod tests {
             ..TrainConfig::default()
         };
         assert!(cfg.validate().is_ok());
+    }
+
+    #[test]
+    fn prior_fraction_is_a_fraction_and_only_for_the_lmp() {
+        for f in [-0.1, 1.5, f64::NAN] {
+            let cfg = TrainConfig {
+                prior_fraction: f,
+                ..TrainConfig::default()
+            };
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains("prior_fraction must be"), "{f}: {e}");
+        }
+        let gcbc = TrainConfig {
+            arch: Arch::Gcbc,
+            prior_fraction: 0.5,
+            ..TrainConfig::default()
+        };
+        let e = gcbc.validate().unwrap_err().to_string();
+        assert!(e.contains("applies to the Play-LMP"), "{e}");
+        for f in [0.0, 0.5, 1.0] {
+            let cfg = TrainConfig {
+                prior_fraction: f,
+                ..TrainConfig::default()
+            };
+            assert!(cfg.validate().is_ok(), "{f}");
+        }
     }
 
     /// Offsets are resolved by field name; a name the layout lacks, or a pair naming one entry

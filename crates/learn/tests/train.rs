@@ -235,27 +235,37 @@ fn chunked_gcbc_learns_and_the_actor_plays_whole_chunks() {
 fn lmp_learns_with_prior_latents() {
     let tmp = tempfile::tempdir().unwrap();
     let data = toy_data(&tmp.path().join("data"));
-    let out = tmp.path().join("run");
-    let report = train_on_data(&tiny(Arch::Lmp, 300), &data, &out, go()).unwrap();
-    let val = csv_val_losses(&out);
-    eprintln!("lmp val {val:?}");
-    assert!(val[val.len() - 1] < val[0] - 0.5, "{val:?}");
-    assert!(report.final_val_loss.is_some());
-    let policy = Policy::load(&report.policy_dir).unwrap();
-    assert_eq!(policy.latent_dim(), 4);
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let (state, goal) = ([0.0, 0.0, 0.0, 1.0], [0.0, -0.4, 0.0, 1.0]);
-    let mut dy = 0.0;
-    for _ in 0..200 {
-        let z = policy.sample_z(&state, &goal, &mut rng).unwrap();
-        dy += policy.act(&state, &goal, &z, &mut rng).unwrap()[1] / 200.0;
+    // Plans from the recogniser only (Learning from Play), and half of them from the proposal.
+    for prior_fraction in [0.0, 0.5] {
+        let out = tmp.path().join(format!("run-{prior_fraction}"));
+        let cfg = TrainConfig {
+            prior_fraction,
+            ..tiny(Arch::Lmp, 300)
+        };
+        let report = train_on_data(&cfg, &data, &out, go()).unwrap();
+        let val = csv_val_losses(&out);
+        eprintln!("lmp prior_fraction {prior_fraction} val {val:?}");
+        assert!(
+            val[val.len() - 1] < val[0] - 0.5,
+            "{prior_fraction}: {val:?}"
+        );
+        assert!(report.final_val_loss.is_some());
+        let policy = Policy::load(&report.policy_dir).unwrap();
+        assert_eq!(policy.latent_dim(), 4);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (state, goal) = ([0.0, 0.0, 0.0, 1.0], [0.0, -0.4, 0.0, 1.0]);
+        let mut dy = 0.0;
+        for _ in 0..200 {
+            let z = policy.sample_z(&state, &goal, &mut rng).unwrap();
+            dy += policy.act(&state, &goal, &z, &mut rng).unwrap()[1] / 200.0;
+        }
+        assert!(dy < -0.015, "{prior_fraction}: mean dy {dy}");
+        // Wrong latent size is an error, not a panic.
+        assert!(matches!(
+            policy.act(&state, &goal, &[0.0; 3], &mut rng),
+            Err(LearnError::Shape { .. })
+        ));
     }
-    assert!(dy < -0.015, "mean dy {dy}");
-    // Wrong latent size is an error, not a panic.
-    assert!(matches!(
-        policy.act(&state, &goal, &[0.0; 3], &mut rng),
-        Err(LearnError::Shape { .. })
-    ));
 }
 
 #[test]
