@@ -68,7 +68,8 @@ install_model() { # run-folder model-subfolder destination
 # one (`belt policy configure`; training and the corrective rounds sample as learned):
 # 0.667 / 0.639 on the benchmark for the GCBC / Play-LMP as shipped on 2026-12-15, against
 # 0.639 / 0.603 drawing as learned; since 2026-12-17 (the GCBC's second phase, goals at most
-# 128 steps ahead) 0.739 / 0.647 (docs/policy.md).
+# 128 steps ahead) 0.739 / 0.647, and since 2026-12-21 (the Play-LMP's `prior_fraction`)
+# 0.739 / 0.694 (docs/policy.md).
 NOISE_SCALE=${NOISE_SCALE:-0.25}
 install_model out/train-gcbc-phase2 policy models/policy-gcbc
 "$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
