@@ -42,7 +42,7 @@ demo: setup
 	./target/release/belt report out/demo/eval-$$m.jsonl --out out/demo/report | sed -n '1,8p'
 	@echo "pictures: out/demo/skills/, out/demo/plan/ (planned states), out/demo/execution/ (first execution)"
 
-# Regenerate every default model from fixed seeds (scripts/make-models.sh; ~2 h on 2 cores);
+# Regenerate every default model from fixed seeds (scripts/make-models.sh; ~3 h on 2 cores);
 # an interrupted training resumes.
 models: setup
 	bash scripts/make-models.sh

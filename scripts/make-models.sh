@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Regenerate every default model from fixed seeds (~2.5 h on 2 cores; GCBC ~55 min, Play-LMP ~33 min):
+# Regenerate every default model from fixed seeds (~3 h on 2 cores; GCBC ~55 min, Play-LMP ~65 min):
 #   play data (900 simulated minutes)                          -> out/play  (not committed)
 #   Play-GCBC round 0 on play; then ROUNDS rounds of corrective play (the scripted skills take
 #   over from the latest GCBC policy's own states, `belt corrections`) and GCBC retrained on
 #   play + every round's corrections (DAgger-style aggregation, docs/policy.md); the last
 #   round's GCBC trained on to GCBC_STEPS steps, then a second phase with goals at most 128
 #   steps ahead (~9 min)                                       -> models/policy-gcbc
-#   Play-LMP on the same pooled data, its decoder started from that GCBC -> models/policy
+#   Play-LMP on the same pooled data, its decoder started from that GCBC; one corrective round
+#   from that Play-LMP's states, and the Play-LMP trained again with it -> models/policy
 #   D_pi: 20,000 rollouts of the GCBC (BELT's default policy)  -> out/rollouts
 #   temporal distance classifier (play + D_pi)                 -> models/tdc
 #   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
@@ -69,11 +70,21 @@ install_model() { # run-folder model-subfolder destination
 # 0.667 / 0.639 on the benchmark for the GCBC / Play-LMP as shipped on 2026-12-15, against
 # 0.639 / 0.603 drawing as learned; since 2026-12-17 (the GCBC's second phase, goals at most
 # 128 steps ahead) 0.739 / 0.647, and since 2026-12-21 (the Play-LMP's `prior_fraction`)
-# 0.739 / 0.694 (docs/policy.md).
+# 0.739 / 0.694; since the Play-LMP's corrective round 0.739 / 0.731 (docs/policy.md).
 NOISE_SCALE=${NOISE_SCALE:-0.25}
 install_model out/train-gcbc-phase2 policy models/policy-gcbc
 "$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0
+# One corrective round for the Play-LMP (round ROUNDS+1, from that Play-LMP's own states, drawing
+# as learned), then the Play-LMP trained again as above on the data with it. The shipped
+# Play-LMP is the second: 0.731 / 0.737 / 0.732 on the benchmark (seeds 1-3) against 0.694 /
+# 0.719 / 0.724 for the first (docs/policy.md).
+lr=$((ROUNDS + 1))
+if [ ! -f "out/corrections-$lr/play.json" ]; then
+  rm -rf "out/corrections-$lr"
+  "$BELT" corrections --policy out/train-lmp/policy --episodes "$CORRECTIONS" --seed "$lr" --out "out/corrections-$lr"
+fi
+"$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data,out/corrections-$lr" --out "out/train-lmp-r$lr" --seed 0
 # D_pi from the policy BELT plans with by default, the GCBC as installed (goals are its tasks).
 if [ ! -f out/rollouts/rollouts.json ]; then
   "$BELT" rollouts --policy models/policy-gcbc --play out/play --count 20000 --seed 0 --out out/rollouts
@@ -82,7 +93,7 @@ fi
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0
 "$BELT" train action-model --config models/train-action-model.toml --data out/play,out/rollouts --out out/train-action-model --seed 0
 "$BELT" goals --data out/rollouts --count 2500 --seed 0 --out models/goals.json
-install_model out/train-lmp policy models/policy
+install_model "out/train-lmp-r$lr" policy models/policy
 "$BELT" policy configure --model models/policy --noise-scale "$NOISE_SCALE"
 install_model out/train-tdc tdc models/tdc
 install_model out/train-task-model task-model models/task-model
