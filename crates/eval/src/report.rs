@@ -250,6 +250,16 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             mean_cost: mean(solved.iter().filter_map(|r| r.cost.map(|c| c as f64))),
         });
     }
+    // The figure's order: per propagator, the TDC cutoffs from small to large, then the other
+    // selectors (the method names' order would put tdc128 before tdc16).
+    bias.sort_by(|a, b| {
+        let key = |p: &BiasPoint| (p.model.clone(), p.d_cutoff.is_none(), p.selector.clone());
+        key(a).cmp(&key(b)).then(
+            a.d_cutoff
+                .unwrap_or(0.0)
+                .total_cmp(&b.d_cutoff.unwrap_or(0.0)),
+        )
+    });
     Ok(Report {
         length: lengths.first().copied().unwrap_or(4),
         table1,
@@ -544,6 +554,9 @@ mod tests {
         let recs: Vec<EvalRecord> = [
             "belt-task:tdc16",
             "belt-task:l2",
+            "belt-task:uniform",
+            "belt-task:tdc128",
+            "belt-task:tdc4",
             "belt-task:tdc64+progress",
             "belt-task:tdc64+progress+aim100+compose+hold16",
             "belt-task:tdc64+hold3",
@@ -558,8 +571,18 @@ mod tests {
             .iter()
             .map(|b| (b.selector.as_str(), b.d_cutoff))
             .collect();
-        assert_eq!(points, [("l2", None), ("tdc", Some(16.0))]);
+        // The cutoffs in numeric order, then the other selectors.
+        assert_eq!(
+            points,
+            [
+                ("tdc", Some(4.0)),
+                ("tdc", Some(16.0)),
+                ("tdc", Some(128.0)),
+                ("l2", None),
+                ("uniform", None)
+            ]
+        );
         // Every method still has its Table 1 row.
-        assert_eq!(rep.table1.len(), 6);
+        assert_eq!(rep.table1.len(), 9);
     }
 }
