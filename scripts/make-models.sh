@@ -79,12 +79,12 @@ install_model out/train-gcbc-phase2 policy models/policy-gcbc
 # as learned), then the Play-LMP trained again as above on the data with it. The shipped
 # Play-LMP is the second: 0.731 / 0.737 / 0.732 on the benchmark (seeds 1-3) against 0.694 /
 # 0.719 / 0.724 for the first (docs/policy.md).
-lr=$((ROUNDS + 1))
-if [ ! -f "out/corrections-$lr/play.json" ]; then
-  rm -rf "out/corrections-$lr"
-  "$BELT" corrections --policy out/train-lmp/policy --episodes "$CORRECTIONS" --seed "$lr" --out "out/corrections-$lr"
+lmp_round=$((ROUNDS + 1))
+if [ ! -f "out/corrections-$lmp_round/play.json" ]; then
+  rm -rf "out/corrections-$lmp_round"
+  "$BELT" corrections --policy out/train-lmp/policy --episodes "$CORRECTIONS" --seed "$lmp_round" --out "out/corrections-$lmp_round"
 fi
-"$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data,out/corrections-$lr" --out "out/train-lmp-r$lr" --seed 0
+"$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data,out/corrections-$lmp_round" --out "out/train-lmp-r$lmp_round" --seed 0
 # D_pi from the policy BELT plans with by default, the GCBC as installed (goals are its tasks).
 if [ ! -f out/rollouts/rollouts.json ]; then
   "$BELT" rollouts --policy models/policy-gcbc --play out/play --count 20000 --seed 0 --out out/rollouts
@@ -93,7 +93,7 @@ fi
 "$BELT" train task-model --config models/train-task-model.toml --data out/rollouts --out out/train-task-model --seed 0
 "$BELT" train action-model --config models/train-action-model.toml --data out/play,out/rollouts --out out/train-action-model --seed 0
 "$BELT" goals --data out/rollouts --count 2500 --seed 0 --out models/goals.json
-install_model "out/train-lmp-r$lr" policy models/policy
+install_model "out/train-lmp-r$lmp_round" policy models/policy
 "$BELT" policy configure --model models/policy --noise-scale "$NOISE_SCALE"
 install_model out/train-tdc tdc models/tdc
 install_model out/train-task-model task-model models/task-model
