@@ -558,7 +558,7 @@ pub struct ReportArgs {
     /// Result files from `belt eval` (shards are merged).
     #[arg(required = true)]
     results: Vec<PathBuf>,
-    /// Output folder: report.md, report.json.
+    /// Output folder: report.md, report.json, bias.png and bias.svg.
     #[arg(long)]
     out: PathBuf,
     /// Print the report JSON as the last line.
@@ -578,6 +578,7 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
     let md = rep.markdown();
     std::fs::write(args.out.join("report.md"), &md)?;
     write_json(&args.out.join("report.json"), &rep)?;
+    belt_eval::report::bias_figure(&rep, &args.out.join("bias.png"))?;
     belt_eval::report::bias_figure(&rep, &args.out.join("bias.svg"))?;
     print!("{md}");
     if args.json {

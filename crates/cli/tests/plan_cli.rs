@@ -113,6 +113,7 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(last_json(&out)["table1"].as_array().unwrap().len(), 2);
     assert!(rep.join("report.md").is_file() && rep.join("bias.svg").is_file());
+    assert!(rep.join("bias.png").is_file());
 }
 
 #[test]

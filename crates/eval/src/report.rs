@@ -16,6 +16,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use belt_playground::task::{Task, TaskFamily};
+use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::evaluate::EvalRecord;
@@ -358,22 +359,63 @@ impl Report {
     }
 }
 
-/// Writes the bias figure as SVG: solve rate (left) and mean cost of solved chains (right)
-/// against d_cutoff (log scale) for each model's TDC selector, L2 and uniform as dashed
-/// horizontal lines.
+/// Writes the bias figure, solve rate (left) and mean cost of solved chains (right) against
+/// the TDC cutoff (log scale), one line per propagator, L2 and uniform as flat lines, with
+/// plotters: PNG when `path` ends in `.png`, SVG otherwise.
 pub fn bias_figure(rep: &Report, path: &Path) -> Result<()> {
-    let (w, h, pad) = (420.0, 300.0, 50.0);
-    let mut svg = format!(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" font-family="sans-serif" font-size="11">"#,
-        2.0 * w,
-        h
-    );
+    let size = (960u32, 360u32);
+    let png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    let drawn = if png {
+        let mut rgb = vec![255u8; size.0 as usize * size.1 as usize * 3];
+        let drawn = draw_bias(
+            rep,
+            BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
+        );
+        drawn.and_then(|()| {
+            let mut pixmap = tiny_skia::Pixmap::new(size.0, size.1)
+                .ok_or_else(|| "an empty picture".to_string())?;
+            for (px, c) in pixmap
+                .data_mut()
+                .chunks_exact_mut(4)
+                .zip(rgb.chunks_exact(3))
+            {
+                px[..3].copy_from_slice(c);
+                px[3] = 255;
+            }
+            pixmap.save_png(path).map_err(|e| e.to_string())
+        })
+    } else {
+        draw_bias(rep, SVGBackend::new(path, size).into_drawing_area())
+    };
+    drawn.map_err(|e| EvalError::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    })
+}
+
+/// The text's font: DejaVu Sans, embedded (plotters' ab_glyph text has no system fonts).
+fn register_figure_font() -> std::result::Result<(), String> {
+    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *FONT.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+            .is_ok()
+    });
+    ok.then_some(())
+        .ok_or_else(|| "the embedded DejaVu Sans font did not load".to_string())
+}
+
+fn draw_bias<DB: DrawingBackend>(
+    rep: &Report,
+    root: DrawingArea<DB, plotters::coord::Shift>,
+) -> std::result::Result<(), String> {
+    register_figure_font()?;
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
     let cutoffs: Vec<f64> = rep.bias.iter().filter_map(|b| b.d_cutoff).collect();
-    let (lo, hi) = cutoffs
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &d| {
-            (a.min(d), b.max(d))
-        });
+    let lo = cutoffs.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = cutoffs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let (lo, hi) = if lo.is_finite() && hi > lo {
         (lo.log2(), hi.log2())
     } else {
@@ -383,106 +425,112 @@ pub fn bias_figure(rep: &Report, path: &Path) -> Result<()> {
         .bias
         .iter()
         .filter_map(|b| b.mean_cost)
-        .fold(1.0f64, f64::max);
+        .fold(0.0f64, f64::max);
+    // No solved chain, no cost: an empty axis of a round height rather than 0..1 steps.
+    let cost_top = if max_cost > 0.0 {
+        max_cost * 1.1
+    } else {
+        100.0
+    };
     let colors = [
-        ("sim", "#1f77b4"),
-        ("task", "#d62728"),
-        ("action", "#2ca02c"),
+        ("sim", RGBColor(0x1f, 0x77, 0xb4)),
+        ("task", RGBColor(0xd6, 0x27, 0x28)),
+        ("action", RGBColor(0x2c, 0xa0, 0x2c)),
     ];
-    for (panel, title) in [(0, "solve rate"), (1, "mean cost (steps)")] {
-        let x0 = panel as f64 * w;
-        let px = |d: f64| x0 + pad + (d.log2() - lo) / (hi - lo) * (w - 2.0 * pad);
-        let py = |v: f64| {
-            let t = if panel == 0 { v } else { v / max_cost };
-            h - pad - t * (h - 2.0 * pad)
-        };
-        let _ = write!(
-            svg,
-            r#"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="black"/><text x="{}" y="20">{title} vs d_cutoff (log2)</text>"#,
-            x0 + pad,
-            pad,
-            w - 2.0 * pad,
-            h - 2.0 * pad,
-            x0 + pad
-        );
-        for d in &cutoffs {
-            let _ = write!(
-                svg,
-                r#"<text x="{}" y="{}" text-anchor="middle">{d}</text>"#,
-                px(*d),
-                h - pad + 15.0
-            );
-        }
-        let top = if panel == 0 {
-            "100%".to_string()
+    let panels = root.split_evenly((1, 2));
+    for (panel, area) in panels.iter().enumerate() {
+        let solve = panel == 0;
+        let (title, y_max) = if solve {
+            ("solve rate", 1.0)
         } else {
-            format!("{max_cost:.0}")
+            ("mean cost of solved chains (steps)", cost_top)
         };
-        let _ = write!(
-            svg,
-            r#"<text x="{}" y="{}" text-anchor="end">{top}</text><text x="{}" y="{}" text-anchor="end">0</text>"#,
-            x0 + pad - 4.0,
-            pad + 4.0,
-            x0 + pad - 4.0,
-            h - pad
-        );
-        for (k, (model, color)) in colors.iter().enumerate() {
-            let value = |b: &BiasPoint| {
-                if panel == 0 {
-                    Some(b.solve_rate)
+        let value = |b: &BiasPoint| {
+            if solve {
+                Some(b.solve_rate)
+            } else {
+                b.mean_cost
+            }
+        };
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(50)
+            .build_cartesian_2d(lo - 0.25..hi + 0.25, 0.0..y_max)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("d_cutoff (TDC selector)")
+            .x_labels((hi - lo).round() as usize + 1)
+            .x_label_formatter(&|v| format!("{:.0}", v.exp2()))
+            .y_label_formatter(&|v| {
+                if solve {
+                    format!("{:.0}%", 100.0 * v)
                 } else {
-                    b.mean_cost
+                    format!("{v:.0}")
                 }
-            };
+            })
+            .draw()
+            .map_err(err)?;
+        let mut labelled = false;
+        for (model, color) in colors {
             let mut pts: Vec<(f64, f64)> = rep
                 .bias
                 .iter()
-                .filter(|b| b.model == *model && b.selector == "tdc")
-                .filter_map(|b| Some((b.d_cutoff?, value(b)?)))
+                .filter(|b| b.model == model && b.selector == "tdc")
+                .filter_map(|b| Some((b.d_cutoff?.log2(), value(b)?)))
                 .collect();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             if !pts.is_empty() {
-                let line: Vec<String> = pts
-                    .iter()
-                    .map(|&(d, v)| format!("{:.1},{:.1}", px(d), py(v)))
-                    .collect();
-                let _ = write!(
-                    svg,
-                    r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#,
-                    line.join(" ")
-                );
-                let _ = write!(
-                    svg,
-                    r#"<text x="{}" y="{}" fill="{color}">{model} tdc</text>"#,
-                    x0 + w - pad - 90.0,
-                    pad + 14.0 + 14.0 * k as f64
-                );
+                let style = color.stroke_width(2);
+                chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), style))
+                    .map_err(err)?
+                    .label(format!("{model} tdc"))
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+                chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+                    .map_err(err)?;
+                labelled = true;
             }
-            for (sel, dash) in [("l2", "6,3"), ("uniform", "2,3")] {
-                if let Some(v) = rep
+            for (sel, dash) in [("l2", 8), ("uniform", 3)] {
+                let Some(v) = rep
                     .bias
                     .iter()
-                    .find(|b| b.model == *model && b.selector == sel)
+                    .find(|b| b.model == model && b.selector == sel)
                     .and_then(value)
-                {
-                    let _ = write!(
-                        svg,
-                        r#"<line x1="{}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="{color}" stroke-dasharray="{dash}"/><text x="{}" y="{:.1}" fill="{color}">{model} {sel}</text>"#,
-                        x0 + pad,
-                        x0 + w - pad,
-                        x0 + pad + 4.0,
-                        py(v) - 3.0,
-                        y = py(v)
-                    );
-                }
+                else {
+                    continue;
+                };
+                let style = color.stroke_width(1);
+                let flat = [(lo - 0.25, v), (hi + 0.25, v)];
+                chart
+                    .draw_series(DashedLineSeries::new(flat, dash, 4, style))
+                    .map_err(err)?
+                    .label(format!("{model} {sel}"))
+                    .legend(move |(x, y)| {
+                        plotters::element::DashedPathElement::new(
+                            [(x, y), (x + 20, y)],
+                            dash,
+                            4,
+                            style,
+                        )
+                    });
+                labelled = true;
             }
         }
+        if labelled {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerLeft)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(err)?;
+        }
     }
-    svg.push_str("</svg>\n");
-    std::fs::write(path, svg).map_err(|source| EvalError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    root.present().map_err(err)
 }
 
 #[cfg(test)]
@@ -547,6 +595,53 @@ mod tests {
             rep.markdown()
                 .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
         );
+    }
+
+    #[test]
+    fn the_bias_figure_is_a_png_and_an_svg_with_its_text() {
+        let mut recs = Vec::new();
+        for (k, m) in [
+            "belt-task:tdc4",
+            "belt-task:tdc64",
+            "belt-task:l2",
+            "belt-task:uniform",
+        ]
+        .iter()
+        .enumerate()
+        {
+            recs.push(rec(m, 0, Some(k % 2 == 0), 1));
+            recs.push(rec(m, 1, Some(true), 0));
+        }
+        let rep = report(&recs).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let png = dir.path().join("bias.png");
+        bias_figure(&rep, &png).unwrap();
+        let picture = tiny_skia::Pixmap::load_png(&png).unwrap();
+        assert_eq!((picture.width(), picture.height()), (960, 360));
+        // Not blank: the lines, points and text put colours other than white on it.
+        let coloured = picture
+            .data()
+            .chunks_exact(4)
+            .filter(|p| p[..3] != [255, 255, 255])
+            .count();
+        assert!(coloured > 2_000, "{coloured} coloured pixels");
+        let svg = dir.path().join("bias.svg");
+        bias_figure(&rep, &svg).unwrap();
+        let text = std::fs::read_to_string(&svg).unwrap();
+        assert!(text.starts_with("<svg"), "{}", &text[..40.min(text.len())]);
+        for label in [
+            "solve rate",
+            "task tdc",
+            "task l2",
+            "task uniform",
+            "d_cutoff",
+        ] {
+            assert!(text.contains(label), "no `{label}` in the SVG");
+        }
+        // A folder that does not exist is a clear error naming the path.
+        let bad = dir.path().join("missing/bias.png");
+        let e = bias_figure(&rep, &bad).unwrap_err().to_string();
+        assert!(e.contains("missing"), "{e}");
     }
 
     #[test]
