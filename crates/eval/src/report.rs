@@ -254,12 +254,13 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
     // The figure's order: per propagator, the TDC cutoffs from small to large, then the other
     // selectors (the method names' order would put tdc128 before tdc16).
     bias.sort_by(|a, b| {
-        let key = |p: &BiasPoint| (p.model.clone(), p.d_cutoff.is_none(), p.selector.clone());
-        key(a).cmp(&key(b)).then(
-            a.d_cutoff
-                .unwrap_or(0.0)
-                .total_cmp(&b.d_cutoff.unwrap_or(0.0)),
-        )
+        (&a.model, a.d_cutoff.is_none(), &a.selector)
+            .cmp(&(&b.model, b.d_cutoff.is_none(), &b.selector))
+            .then(
+                a.d_cutoff
+                    .unwrap_or(0.0)
+                    .total_cmp(&b.d_cutoff.unwrap_or(0.0)),
+            )
     });
     Ok(Report {
         length: lengths.first().copied().unwrap_or(4),
@@ -625,6 +626,16 @@ mod tests {
             .filter(|p| p[..3] != [255, 255, 255])
             .count();
         assert!(coloured > 2_000, "{coloured} coloured pixels");
+        // The task model's line and points are there in its colour, not only the grid.
+        let task_red = picture
+            .data()
+            .chunks_exact(4)
+            .filter(|p| p[..3] == [0xd6, 0x27, 0x28])
+            .count();
+        assert!(
+            task_red > 100,
+            "{task_red} pixels of the task model's colour"
+        );
         let svg = dir.path().join("bias.svg");
         bias_figure(&rep, &svg).unwrap();
         let text = std::fs::read_to_string(&svg).unwrap();
