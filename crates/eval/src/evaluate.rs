@@ -306,6 +306,11 @@ pub struct EvalRecord {
     /// there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replans: Option<f64>,
+    /// BELT only: the tree's nodes by how many chain tasks their path has done (entry `k`:
+    /// nodes with `k` done, `0..=length`), where the search stops making progress (absent in
+    /// records written before the field existed and for the other methods).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nodes_by_tasks_done: Option<Vec<usize>>,
 }
 
 fn chain4() -> usize {
@@ -370,6 +375,7 @@ pub fn run_one(
         cost: None,
         search_size: None,
         replans: None,
+        nodes_by_tasks_done: None,
         policy: Some(models.policy.config().weights_hash.clone()),
     };
     let policy = &models.policy;
@@ -404,6 +410,7 @@ pub fn run_one(
             rec.plan_seconds = Some(plan.seconds);
             rec.cost = Some(plan.cost);
             rec.search_size = Some(plan.nodes);
+            rec.nodes_by_tasks_done = Some(plan.nodes_by_tasks_done.clone());
             if plan.solved {
                 let v = if replans > 0 {
                     let replanner = Replanner {

@@ -92,6 +92,23 @@ pub struct BiasPoint {
     pub mean_cost: Option<f64>,
 }
 
+/// How far one planner got along the chains: its best paths and, for BELT, its trees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProgressRow {
+    /// Method name.
+    pub method: String,
+    /// Applicable chains with a recorded best path.
+    pub chains: usize,
+    /// Entry `k`: chains whose best path (the found plan, or the path with the most progress)
+    /// completes `k` of the chain's tasks, `k = 0..=length`.
+    pub best_path: Vec<usize>,
+    /// Mean tasks completed by the best path.
+    pub mean_tasks_done: f64,
+    /// Entry `k`: the fraction of all tree nodes over the chains whose path has done `k` tasks
+    /// (BELT records that carry their tree's counts; `None` otherwise).
+    pub tree_nodes: Option<Vec<f64>>,
+}
+
 /// Everything `belt report` writes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -105,6 +122,9 @@ pub struct Report {
     pub table2: Vec<FamilyRow>,
     /// The bias figure's points.
     pub bias: Vec<BiasPoint>,
+    /// How far each planner got (absent in reports written before the field existed).
+    #[serde(default)]
+    pub progress: Vec<ProgressRow>,
 }
 
 fn mean(xs: impl Iterator<Item = f64>) -> Option<f64> {
@@ -157,6 +177,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             .insert(r.chain_index, r);
     }
     let mut table1 = Vec::new();
+    let mut progress = Vec::new();
     for (method, chains) in &by {
         let all: Vec<&EvalRecord> = chains.values().copied().collect();
         let app: Vec<&EvalRecord> = all.iter().copied().filter(|r| r.applicable).collect();
@@ -178,6 +199,9 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
                     .filter_map(|r| r.cost.map(|c| c as f64)),
             ),
         });
+        if let Some(row) = progress_row(method, &app, lengths.first().copied().unwrap_or(4)) {
+            progress.push(row);
+        }
     }
     let pick = |prefix: &str| -> Option<String> {
         let default = format!("{prefix}:tdc64");
@@ -268,6 +292,37 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         table2_methods: (sim_m, task_m),
         table2,
         bias,
+        progress,
+    })
+}
+
+/// A planner's [`ProgressRow`] over its applicable records (`None` for a method that records
+/// no best path, e.g. the oracle).
+fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<ProgressRow> {
+    let done: Vec<usize> = recs.iter().filter_map(|r| r.tasks_done).collect();
+    if done.is_empty() {
+        return None;
+    }
+    let mut best_path = vec![0; length + 1];
+    for &d in &done {
+        best_path[d.min(length)] += 1;
+    }
+    let mut nodes = vec![0usize; length + 1];
+    let mut any = false;
+    for counts in recs.iter().filter_map(|r| r.nodes_by_tasks_done.as_ref()) {
+        any = true;
+        for (k, &c) in counts.iter().enumerate() {
+            nodes[k.min(length)] += c;
+        }
+    }
+    let total: usize = nodes.iter().sum();
+    Some(ProgressRow {
+        method: method.to_string(),
+        chains: done.len(),
+        mean_tasks_done: done.iter().sum::<usize>() as f64 / done.len() as f64,
+        best_path,
+        tree_nodes: (any && total > 0)
+            .then(|| nodes.iter().map(|&c| c as f64 / total as f64).collect()),
     })
 }
 
@@ -337,6 +392,38 @@ impl Report {
                 cell(&r.task),
                 opt(r.success_ratio, |x| format!("{x:.2}")),
             );
+        }
+        if !self.progress.is_empty() {
+            let ks: Vec<String> = (0..=self.length).map(|k| k.to_string()).collect();
+            let _ = writeln!(
+                s,
+                "\n## How far the planners get\n\nBest path: chains whose best path completes 0 / 1 / ... / {len} of the chain's tasks. Tree: the share of all tree nodes whose path has done that many (BELT).\n",
+                len = self.length
+            );
+            let _ = writeln!(
+                s,
+                "| method | chains | best path, tasks done {k} | mean tasks done | tree nodes, tasks done {k} |",
+                k = ks.join(" / ")
+            );
+            let _ = writeln!(s, "|---|---|---|---|---|");
+            for r in &self.progress {
+                let counts: Vec<String> = r.best_path.iter().map(|c| c.to_string()).collect();
+                let tree = opt(r.tree_nodes.as_ref(), |t| {
+                    t.iter()
+                        .map(|&x| format!("{:.1}%", 100.0 * x))
+                        .collect::<Vec<_>>()
+                        .join(" / ")
+                });
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {:.2} | {} |",
+                    r.method,
+                    r.chains,
+                    counts.join(" / "),
+                    r.mean_tasks_done,
+                    tree,
+                );
+            }
         }
         let _ = writeln!(s, "\n## Bias of the search\n");
         let _ = writeln!(
@@ -556,6 +643,7 @@ mod tests {
             search_size: None,
             policy: None,
             replans: None,
+            nodes_by_tasks_done: None,
         }
     }
 
@@ -596,6 +684,49 @@ mod tests {
             rep.markdown()
                 .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
         );
+    }
+
+    #[test]
+    fn progress_rows_count_best_paths_and_pool_tree_nodes() {
+        let with = |chain: usize, done: usize, nodes: Option<Vec<usize>>| EvalRecord {
+            tasks_done: Some(done),
+            nodes_by_tasks_done: nodes,
+            ..rec("belt-task:tdc64", chain, Some(done == 2), 0)
+        };
+        let mut recs = vec![
+            with(0, 0, Some(vec![10, 0, 0])),
+            with(1, 1, Some(vec![6, 4, 0])),
+            with(2, 1, Some(vec![2, 6, 2])),
+            with(3, 2, None),
+        ];
+        // CEM records a best path but no tree; the oracle records neither.
+        recs.push(EvalRecord {
+            tasks_done: Some(1),
+            ..rec("cem-task", 0, Some(false), 0)
+        });
+        recs.push(rec("chain-lmp", 0, None, 3));
+        let rep = report(&recs).unwrap();
+        assert_eq!(rep.progress.len(), 2);
+        let belt = &rep.progress[0];
+        assert_eq!(belt.method, "belt-task:tdc64");
+        assert_eq!((belt.chains, belt.best_path.clone()), (4, vec![1, 2, 1]));
+        assert_eq!(belt.mean_tasks_done, 1.0);
+        // 30 nodes over the three records that carry counts: 18 / 10 / 2.
+        let tree = belt.tree_nodes.clone().unwrap();
+        assert_eq!(tree, vec![18.0 / 30.0, 10.0 / 30.0, 2.0 / 30.0]);
+        let cem = &rep.progress[1];
+        assert_eq!(
+            (cem.method.as_str(), cem.tree_nodes.clone()),
+            ("cem-task", None)
+        );
+        let md = rep.markdown();
+        assert!(md.contains("| belt-task:tdc64 | 4 | 1 / 2 / 1 | 1.00 | 60.0% / 33.3% / 6.7% |"));
+        assert!(md.contains("| cem-task | 1 | 0 / 1 / 0 | 1.00 | -- |"));
+        // A report written before the field existed still reads.
+        let mut json: serde_json::Value = serde_json::to_value(&rep).unwrap();
+        json.as_object_mut().unwrap().remove("progress");
+        let old: Report = serde_json::from_value(json).unwrap();
+        assert!(old.progress.is_empty());
     }
 
     #[test]
