@@ -23,8 +23,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::baselines::{CemConfig, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
 use crate::planning::{
-    ChainProblem, ModelKind, Models, PlanSettings, Replanner, execute, execute_replanning,
-    plan_chain,
+    ChainProblem, ModelKind, Models, PlanSettings, Replanner, TreeShape, execute,
+    execute_replanning, plan_chain,
 };
 use crate::{EvalError, Result};
 
@@ -311,6 +311,9 @@ pub struct EvalRecord {
     /// records written before the field existed and for the other methods).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nodes_by_tasks_done: Option<Vec<usize>>,
+    /// BELT only: the tree's shape (root expansions, depth), absent as above.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tree_shape: Option<TreeShape>,
 }
 
 fn chain4() -> usize {
@@ -376,6 +379,7 @@ pub fn run_one(
         search_size: None,
         replans: None,
         nodes_by_tasks_done: None,
+        tree_shape: None,
         policy: Some(models.policy.config().weights_hash.clone()),
     };
     let policy = &models.policy;
@@ -411,6 +415,7 @@ pub fn run_one(
             rec.cost = Some(plan.cost);
             rec.search_size = Some(plan.nodes);
             rec.nodes_by_tasks_done = Some(plan.nodes_by_tasks_done.clone());
+            rec.tree_shape = Some(plan.shape);
             if plan.solved {
                 let v = if replans > 0 {
                     let replanner = Replanner {

@@ -668,6 +668,9 @@ pub struct PlanOutput {
     /// k = 0..=chain length): how far the search got, beyond the best path.
     #[serde(default)]
     pub nodes_by_tasks_done: Vec<usize>,
+    /// The tree's shape: how deep it grew and how often the root was expanded.
+    #[serde(default)]
+    pub shape: TreeShape,
     /// Goals drawn again because no node was fit to expand towards the one before
     /// ([`PlannerConfig::goal_draws`]).
     #[serde(default)]
@@ -748,6 +751,7 @@ pub fn plan_chain_from(
     for node in result.tree.nodes() {
         nodes_by_tasks_done[node.progress.next.min(problem.tasks.len())] += 1;
     }
+    let shape = TreeShape::of(result.tree.nodes().iter().map(|n| n.parent));
     let solution = result.solution;
     let mut edges = Vec::with_capacity(solution.tasks.len());
     for (k, (task, &steps)) in solution.tasks.iter().zip(&solution.durations).enumerate() {
@@ -798,8 +802,49 @@ pub fn plan_chain_from(
         iterations: result.stats.iterations,
         nodes: result.stats.nodes,
         nodes_by_tasks_done,
+        shape,
         seconds,
     })
+}
+
+/// The shape of a planner's tree: where the search spent its iterations.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TreeShape {
+    /// Edges grown from the root (the cheapest node, which lowest-cost-to-come selection takes
+    /// whenever it is eligible).
+    pub root_children: usize,
+    /// Mean depth (edges from the root) over the nodes other than the root.
+    pub mean_depth: f64,
+    /// The deepest node's depth.
+    pub max_depth: usize,
+}
+
+impl TreeShape {
+    /// The shape of a tree given each node's parent, in insertion order (every parent before
+    /// its children, as [`belt_core::Tree`] stores them; the root has none).
+    pub fn of(parents: impl Iterator<Item = Option<NodeId>>) -> Self {
+        let mut depth: Vec<usize> = Vec::new();
+        let mut shape = Self::default();
+        let mut total = 0usize;
+        for parent in parents {
+            let d = match parent {
+                None => 0,
+                Some(p) => {
+                    if p == NodeId::ROOT {
+                        shape.root_children += 1;
+                    }
+                    depth.get(p.index()).map_or(1, |&d| d + 1)
+                }
+            };
+            total += d;
+            shape.max_depth = shape.max_depth.max(d);
+            depth.push(d);
+        }
+        if depth.len() > 1 {
+            shape.mean_depth = total as f64 / (depth.len() - 1) as f64;
+        }
+        shape
+    }
 }
 
 /// The task an edge of a plan gives the policy from `start`: a composed task composed there
@@ -1140,6 +1185,18 @@ pub fn run_policy(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tree_shape_counts_root_children_and_depths() {
+        // root <- 1, root <- 2, 1 <- 3, 3 <- 4: depths 1, 1, 2, 3.
+        let parents = [None, Some(0), Some(0), Some(1), Some(3)];
+        let shape = TreeShape::of(parents.iter().map(|p| p.map(NodeId)));
+        assert_eq!(shape.root_children, 2);
+        assert_eq!(shape.max_depth, 3);
+        assert_eq!(shape.mean_depth, 7.0 / 4.0);
+        // A lone root has depth 0 and no children.
+        assert_eq!(TreeShape::of([None].into_iter()), TreeShape::default());
+    }
 
     /// Edges that land exactly on their goal.
     struct Jump;

@@ -20,6 +20,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::evaluate::EvalRecord;
+use crate::planning::TreeShape;
 use crate::{EvalError, Result};
 
 /// One method's row of Table 1.
@@ -107,6 +108,13 @@ pub struct ProgressRow {
     /// Entry `k`: the fraction of all tree nodes over the chains whose path has done `k` tasks
     /// (BELT records that carry their tree's counts; `None` otherwise).
     pub tree_nodes: Option<Vec<f64>>,
+    /// Of all edges over the chains, the fraction grown from the root (BELT records with a
+    /// tree shape; `None` otherwise).
+    pub root_share: Option<f64>,
+    /// Mean over the chains of the tree's mean node depth (edges from the root).
+    pub mean_depth: Option<f64>,
+    /// Mean over the chains of the tree's deepest node's depth.
+    pub max_depth: Option<f64>,
 }
 
 /// Everything `belt report` writes.
@@ -316,7 +324,16 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
         }
     }
     let total: usize = nodes.iter().sum();
+    let shapes: Vec<(usize, &TreeShape)> = recs
+        .iter()
+        .filter_map(|r| Some((r.search_size?, r.tree_shape.as_ref()?)))
+        .collect();
+    let edges: usize = shapes.iter().map(|(n, _)| n.saturating_sub(1)).sum();
+    let root: usize = shapes.iter().map(|(_, s)| s.root_children).sum();
     Some(ProgressRow {
+        root_share: (edges > 0).then(|| root as f64 / edges as f64),
+        mean_depth: mean(shapes.iter().map(|(_, s)| s.mean_depth)),
+        max_depth: mean(shapes.iter().map(|(_, s)| s.max_depth as f64)),
         method: method.to_string(),
         chains: done.len(),
         mean_tasks_done: done.iter().sum::<usize>() as f64 / done.len() as f64,
@@ -397,15 +414,15 @@ impl Report {
             let ks: Vec<String> = (0..=self.length).map(|k| k.to_string()).collect();
             let _ = writeln!(
                 s,
-                "\n## How far the planners get\n\nBest path: chains whose best path completes 0 / 1 / ... / {len} of the chain's tasks. Tree: the share of all tree nodes whose path has done that many (BELT).\n",
+                "\n## How far the planners get\n\nBest path: chains whose best path completes 0 / 1 / ... / {len} of the chain's tasks. Tree: the share of all tree nodes whose path has done that many; root: the share of edges grown from the root; depth: edges from the root, the tree's mean and deepest (BELT).\n",
                 len = self.length
             );
             let _ = writeln!(
                 s,
-                "| method | chains | best path, tasks done {k} | mean tasks done | tree nodes, tasks done {k} |",
+                "| method | chains | best path, tasks done {k} | mean tasks done | tree nodes, tasks done {k} | root | depth, mean / max |",
                 k = ks.join(" / ")
             );
-            let _ = writeln!(s, "|---|---|---|---|---|");
+            let _ = writeln!(s, "|---|---|---|---|---|---|---|");
             for r in &self.progress {
                 let counts: Vec<String> = r.best_path.iter().map(|c| c.to_string()).collect();
                 let tree = opt(r.tree_nodes.as_ref(), |t| {
@@ -414,14 +431,20 @@ impl Report {
                         .collect::<Vec<_>>()
                         .join(" / ")
                 });
+                let depth = match (r.mean_depth, r.max_depth) {
+                    (Some(a), Some(b)) => format!("{a:.1} / {b:.1}"),
+                    _ => "--".into(),
+                };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {:.2} | {} |",
+                    "| {} | {} | {} | {:.2} | {} | {} | {} |",
                     r.method,
                     r.chains,
                     counts.join(" / "),
                     r.mean_tasks_done,
                     tree,
+                    opt(r.root_share, |x| format!("{:.1}%", 100.0 * x)),
+                    depth,
                 );
             }
         }
@@ -644,6 +667,7 @@ mod tests {
             policy: None,
             replans: None,
             nodes_by_tasks_done: None,
+            tree_shape: None,
         }
     }
 
@@ -690,6 +714,12 @@ mod tests {
     fn progress_rows_count_best_paths_and_pool_tree_nodes() {
         let with = |chain: usize, done: usize, nodes: Option<Vec<usize>>| EvalRecord {
             tasks_done: Some(done),
+            search_size: nodes.as_ref().map(|n| n.iter().sum()),
+            tree_shape: nodes.as_ref().map(|_| TreeShape {
+                root_children: chain + 1,
+                mean_depth: chain as f64,
+                max_depth: 2 * chain,
+            }),
             nodes_by_tasks_done: nodes,
             ..rec("belt-task:tdc64", chain, Some(done == 2), 0)
         };
@@ -720,8 +750,13 @@ mod tests {
             ("cem-task", None)
         );
         let md = rep.markdown();
-        assert!(md.contains("| belt-task:tdc64 | 4 | 1 / 2 / 1 | 1.00 | 60.0% / 33.3% / 6.7% |"));
-        assert!(md.contains("| cem-task | 1 | 0 / 1 / 0 | 1.00 | -- |"));
+        // Root children 1 + 2 + 3 of 9 + 9 + 9 edges; depths 0, 1, 2 (max 0, 2, 4).
+        assert_eq!(belt.root_share, Some(6.0 / 27.0));
+        assert_eq!((belt.mean_depth, belt.max_depth), (Some(1.0), Some(2.0)));
+        assert!(md.contains(
+            "| belt-task:tdc64 | 4 | 1 / 2 / 1 | 1.00 | 60.0% / 33.3% / 6.7% | 22.2% | 1.0 / 2.0 |"
+        ));
+        assert!(md.contains("| cem-task | 1 | 0 / 1 / 0 | 1.00 | -- | -- | -- |"));
         // A report written before the field existed still reads.
         let mut json: serde_json::Value = serde_json::to_value(&rep).unwrap();
         json.as_object_mut().unwrap().remove("progress");
