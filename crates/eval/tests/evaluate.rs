@@ -353,8 +353,30 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let mut want: Vec<usize> = chains.iter().map(|c| c.0).collect();
     want.sort();
     assert_eq!(idx, want);
-    // The report has a row per method.
+    // BELT records carry their tree: node counts by tasks done over every node, the best
+    // path's count among them, and the tree's shape; the oracle records neither.
+    for r in &recs {
+        if r.method == "chain-lmp" {
+            assert!(r.nodes_by_tasks_done.is_none() && r.tree_shape.is_none());
+            continue;
+        }
+        let counts = r
+            .nodes_by_tasks_done
+            .as_ref()
+            .expect("a BELT record's tree counts");
+        assert_eq!(counts.len(), 5);
+        assert_eq!(Some(counts.iter().sum::<usize>()), r.search_size);
+        assert!(counts[r.tasks_done.unwrap()] > 0, "{counts:?}");
+        let shape = r.tree_shape.expect("a BELT record's tree shape");
+        let edges = r.search_size.unwrap() - 1;
+        assert!((1..=edges).contains(&shape.root_children), "{shape:?}");
+        assert!(shape.mean_depth >= 1.0 && shape.max_depth as f64 >= shape.mean_depth);
+    }
+    // The report has a row per method, and a progress row for the planner only.
     let rep = report(&recs).unwrap();
     assert_eq!(rep.table1.len(), 2);
     assert!(rep.markdown().contains("| chain-lmp |"));
+    let rows: Vec<&str> = rep.progress.iter().map(|r| r.method.as_str()).collect();
+    assert_eq!(rows, ["belt-sim:l2"]);
+    assert_eq!(rep.progress[0].chains, 3);
 }
