@@ -261,7 +261,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         println!("{summary}");
     } else {
         println!(
-            "{} from {}: {} ({} of {} tasks, {} edges, cost {} steps, {} nodes (by tasks done: {:?}), {:.2} s)",
+            "{} from {}: {} ({} of {} tasks, {} edges, cost {} steps, {} nodes (by tasks done: {:?}; depth mean {:.1}, max {}), {:.2} s)",
             problem.name(),
             problem.start,
             if out.solved { "solved" } else { "not solved" },
@@ -271,6 +271,8 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
             out.cost,
             out.nodes,
             out.nodes_by_tasks_done,
+            out.shape.mean_depth,
+            out.shape.max_depth,
             out.seconds
         );
     }
