@@ -408,13 +408,13 @@ pub fn run_one(
                 },
                 seed,
             };
-            let plan = plan_chain(&problem, models, &settings)?;
+            let mut plan = plan_chain(&problem, models, &settings)?;
             rec.solution_found = Some(plan.solved);
             rec.tasks_done = Some(plan.tasks_done);
             rec.plan_seconds = Some(plan.seconds);
             rec.cost = Some(plan.cost);
             rec.search_size = Some(plan.nodes);
-            rec.nodes_by_tasks_done = Some(plan.nodes_by_tasks_done.clone());
+            rec.nodes_by_tasks_done = Some(std::mem::take(&mut plan.nodes_by_tasks_done));
             rec.tree_shape = Some(plan.shape);
             if plan.solved {
                 let v = if replans > 0 {

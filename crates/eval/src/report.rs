@@ -184,6 +184,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             .or_default()
             .insert(r.chain_index, r);
     }
+    let length = lengths.first().copied().unwrap_or(4);
     let mut table1 = Vec::new();
     let mut progress = Vec::new();
     for (method, chains) in &by {
@@ -207,7 +208,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
                     .filter_map(|r| r.cost.map(|c| c as f64)),
             ),
         });
-        if let Some(row) = progress_row(method, &app, lengths.first().copied().unwrap_or(4)) {
+        if let Some(row) = progress_row(method, &app, length) {
             progress.push(row);
         }
     }
@@ -295,7 +296,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             )
     });
     Ok(Report {
-        length: lengths.first().copied().unwrap_or(4),
+        length,
         table1,
         table2_methods: (sim_m, task_m),
         table2,
