@@ -668,6 +668,14 @@ pub struct PlanOutput {
     /// k = 0..=chain length): how far the search got, beyond the best path.
     #[serde(default)]
     pub nodes_by_tasks_done: Vec<usize>,
+    /// Edges by the number of chain tasks their start node's path had done (entry k): where
+    /// the selector grew the tree.
+    #[serde(default)]
+    pub edges_by_tasks_done: Vec<usize>,
+    /// Of those edges, the ones whose end has done more (entry k: edges that did task k + 1
+    /// from a node with k done): how often an expansion advances the chain.
+    #[serde(default)]
+    pub advances_by_tasks_done: Vec<usize>,
     /// The tree's shape: how deep it grew and how often the root was expanded.
     #[serde(default)]
     pub shape: TreeShape,
@@ -747,10 +755,14 @@ pub fn plan_chain_from(
     )?;
     let end = *result.solution.nodes.last().unwrap_or(&NodeId::ROOT);
     let tasks_done = result.tree[end].progress.next;
-    let mut nodes_by_tasks_done = vec![0; problem.tasks.len() + 1];
-    for node in result.tree.nodes() {
-        nodes_by_tasks_done[node.progress.next.min(problem.tasks.len())] += 1;
-    }
+    let progress = TreeProgress::of(
+        result
+            .tree
+            .nodes()
+            .iter()
+            .map(|n| (n.parent, n.progress.next)),
+        problem.tasks.len(),
+    );
     let shape = TreeShape::of(result.tree.nodes().iter().map(|n| n.parent));
     let solution = result.solution;
     let mut edges = Vec::with_capacity(solution.tasks.len());
@@ -801,10 +813,51 @@ pub fn plan_chain_from(
         aimed_edges: result.stats.aimed_edges,
         iterations: result.stats.iterations,
         nodes: result.stats.nodes,
-        nodes_by_tasks_done,
+        nodes_by_tasks_done: progress.nodes,
+        edges_by_tasks_done: progress.edges,
+        advances_by_tasks_done: progress.advances,
         shape,
         seconds,
     })
+}
+
+/// A tree's nodes and edges by how many chain tasks their paths have done (entry k: k done,
+/// k = 0..=length): how far the search got, where the selector grew it, and how often an
+/// edge did the chain's next task.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TreeProgress {
+    /// Nodes whose path has done k tasks.
+    pub nodes: Vec<usize>,
+    /// Edges grown from nodes with k done.
+    pub edges: Vec<usize>,
+    /// Of those, the edges whose end has done more than k.
+    pub advances: Vec<usize>,
+}
+
+impl TreeProgress {
+    /// The counts of a tree given each node's parent and tasks done, in insertion order
+    /// (every parent before its children; the root has no parent). Counts above `length`
+    /// go to entry `length`.
+    pub fn of(nodes: impl Iterator<Item = (Option<NodeId>, usize)>, length: usize) -> Self {
+        let mut done: Vec<usize> = Vec::new();
+        let mut counts = Self {
+            nodes: vec![0; length + 1],
+            edges: vec![0; length + 1],
+            advances: vec![0; length + 1],
+        };
+        for (parent, d) in nodes {
+            let d = d.min(length);
+            counts.nodes[d] += 1;
+            if let Some(&p) = parent.and_then(|p| done.get(p.index())) {
+                counts.edges[p] += 1;
+                if d > p {
+                    counts.advances[p] += 1;
+                }
+            }
+            done.push(d);
+        }
+        counts
+    }
 }
 
 /// The shape of a planner's tree: where the search spent its iterations.
@@ -1196,6 +1249,28 @@ mod tests {
         assert_eq!(shape.mean_depth, 7.0 / 4.0);
         // A lone root has depth 0 and no children.
         assert_eq!(TreeShape::of([None].into_iter()), TreeShape::default());
+    }
+
+    #[test]
+    fn tree_progress_counts_nodes_edges_and_advances_by_tasks_done() {
+        // Chain of 2: root (0) <- 1 (0), root <- 2 (1), 2 <- 3 (1), 2 <- 4 (2), 4 <- 5 (3,
+        // counted as 2), 1 <- 6 (2: two tasks in one edge).
+        let nodes = [
+            (None, 0),
+            (Some(0), 0),
+            (Some(0), 1),
+            (Some(2), 1),
+            (Some(2), 2),
+            (Some(4), 3),
+            (Some(1), 2),
+        ];
+        let p = TreeProgress::of(nodes.iter().map(|&(q, d)| (q.map(NodeId), d)), 2);
+        assert_eq!(p.nodes, vec![2, 2, 3]);
+        // Edges from 0-done nodes: 1, 2, 6; from 1-done: 3, 4; from 2-done: 5.
+        assert_eq!(p.edges, vec![3, 2, 1]);
+        // Advancing: 2 and 6 from 0-done, 4 from 1-done; none from the finished node.
+        assert_eq!(p.advances, vec![2, 1, 0]);
+        assert_eq!(p.edges.iter().sum::<usize>(), nodes.len() - 1);
     }
 
     /// Edges that land exactly on their goal.

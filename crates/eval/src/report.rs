@@ -115,6 +115,15 @@ pub struct ProgressRow {
     pub mean_depth: Option<f64>,
     /// Mean over the chains of the tree's deepest node's depth.
     pub max_depth: Option<f64>,
+    /// Entry `k`: the fraction of all edges over the chains grown from a node whose path had
+    /// done `k` tasks, i.e. where the selector grew the trees (BELT records that carry edge
+    /// counts; `None` otherwise, and in reports written before the field existed).
+    #[serde(default)]
+    pub edge_share: Option<Vec<f64>>,
+    /// Entry `k < length`: of the edges grown from nodes with `k` done, the fraction that did
+    /// the chain's next task (`None` where there were none), pooled over the chains.
+    #[serde(default)]
+    pub advance_rate: Option<Vec<Option<f64>>>,
 }
 
 /// Everything `belt report` writes.
@@ -325,6 +334,7 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
         }
     }
     let total: usize = nodes.iter().sum();
+    let (edges_k, advances_k) = pool_edges(recs, length);
     let shapes: Vec<(usize, &TreeShape)> = recs
         .iter()
         .filter_map(|r| Some((r.search_size?, r.tree_shape.as_ref()?)))
@@ -341,7 +351,37 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
         best_path,
         tree_nodes: (any && total > 0)
             .then(|| nodes.iter().map(|&c| c as f64 / total as f64).collect()),
+        edge_share: edges_k.as_ref().and_then(|e| {
+            let n: usize = e.iter().sum();
+            (n > 0).then(|| e.iter().map(|&c| c as f64 / n as f64).collect())
+        }),
+        advance_rate: edges_k.zip(advances_k).map(|(e, a)| {
+            e.iter()
+                .zip(&a)
+                .take(length)
+                .map(|(&n, &d)| (n > 0).then(|| d as f64 / n as f64))
+                .collect()
+        }),
     })
+}
+
+/// The records' edge and advance counts by tasks done, summed entry by entry (`None` where
+/// no record carries them).
+fn pool_edges(recs: &[&EvalRecord], length: usize) -> (Option<Vec<usize>>, Option<Vec<usize>>) {
+    let sum = |get: fn(&EvalRecord) -> Option<&Vec<usize>>| {
+        let mut total: Option<Vec<usize>> = None;
+        for counts in recs.iter().filter_map(|r| get(r)) {
+            let t = total.get_or_insert_with(|| vec![0; length + 1]);
+            for (k, &c) in counts.iter().enumerate() {
+                t[k.min(length)] += c;
+            }
+        }
+        total
+    };
+    (
+        sum(|r| r.edges_by_tasks_done.as_ref()),
+        sum(|r| r.advances_by_tasks_done.as_ref()),
+    )
 }
 
 fn pct(x: f64) -> String {
@@ -447,6 +487,40 @@ impl Report {
                     opt(r.root_share, |x| format!("{:.1}%", 100.0 * x)),
                     depth,
                 );
+            }
+            let grown: Vec<&ProgressRow> = self
+                .progress
+                .iter()
+                .filter(|r| r.edge_share.is_some())
+                .collect();
+            if !grown.is_empty() {
+                let _ = writeln!(
+                    s,
+                    "\nWhere the trees grow: the share of all edges grown from nodes whose path had done 0 / 1 / ... / {len} tasks, and of those edges the share that did the chain's next task (BELT).\n",
+                    len = self.length
+                );
+                let _ = writeln!(
+                    s,
+                    "| method | edges from nodes with tasks done {k} | of those, next task done {k1} |",
+                    k = ks.join(" / "),
+                    k1 = ks[..self.length].join(" / ")
+                );
+                let _ = writeln!(s, "|---|---|---|");
+                for r in grown {
+                    let share = opt(r.edge_share.as_ref(), |t| {
+                        t.iter()
+                            .map(|&x| format!("{:.1}%", 100.0 * x))
+                            .collect::<Vec<_>>()
+                            .join(" / ")
+                    });
+                    let adv = opt(r.advance_rate.as_ref(), |t| {
+                        t.iter()
+                            .map(|x| opt(*x, |x| format!("{:.1}%", 100.0 * x)))
+                            .collect::<Vec<_>>()
+                            .join(" / ")
+                    });
+                    let _ = writeln!(s, "| {} | {} | {} |", r.method, share, adv);
+                }
             }
         }
         let _ = writeln!(s, "\n## Bias of the search\n");
@@ -668,6 +742,8 @@ mod tests {
             policy: None,
             replans: None,
             nodes_by_tasks_done: None,
+            edges_by_tasks_done: None,
+            advances_by_tasks_done: None,
             tree_shape: None,
         }
     }
@@ -730,6 +806,15 @@ mod tests {
             with(2, 1, Some(vec![2, 6, 2])),
             with(3, 2, None),
         ];
+        // Edges (9 per tree) by their start's tasks done, and those that advanced.
+        for (r, e, a) in [
+            (0, [9, 0, 0], [0, 0, 0]),
+            (1, [7, 2, 0], [3, 0, 0]),
+            (2, [3, 5, 1], [2, 2, 0]),
+        ] {
+            recs[r].edges_by_tasks_done = Some(e.to_vec());
+            recs[r].advances_by_tasks_done = Some(a.to_vec());
+        }
         // CEM records a best path but no tree; the oracle records neither.
         recs.push(EvalRecord {
             tasks_done: Some(1),
@@ -758,6 +843,21 @@ mod tests {
             "| belt-task:tdc64 | 4 | 1 / 2 / 1 | 1.00 | 60.0% / 33.3% / 6.7% | 22.2% | 1.0 / 2.0 |"
         ));
         assert!(md.contains("| cem-task | 1 | 0 / 1 / 0 | 1.00 | -- | -- | -- |"));
+        // Pooled edges 19 / 7 / 1 of 27; advancing 5 of 19 and 2 of 7 (none from the end).
+        assert_eq!(
+            belt.edge_share,
+            Some(vec![19.0 / 27.0, 7.0 / 27.0, 1.0 / 27.0])
+        );
+        assert_eq!(
+            belt.advance_rate,
+            Some(vec![Some(5.0 / 19.0), Some(2.0 / 7.0)])
+        );
+        assert!(md.contains("| belt-task:tdc64 | 70.4% / 25.9% / 3.7% | 26.3% / 28.6% |"));
+        assert_eq!(
+            (cem.edge_share.clone(), cem.advance_rate.clone()),
+            (None, None)
+        );
+        assert!(!md.contains("| cem-task | --"));
         // A report written before the field existed still reads.
         let mut json: serde_json::Value = serde_json::to_value(&rep).unwrap();
         json.as_object_mut().unwrap().remove("progress");

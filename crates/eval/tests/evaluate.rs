@@ -371,6 +371,23 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         let edges = r.search_size.unwrap() - 1;
         assert!((1..=edges).contains(&shape.root_children), "{shape:?}");
         assert!(shape.mean_depth >= 1.0 && shape.max_depth as f64 >= shape.mean_depth);
+        // Every edge is counted once, by its start node's tasks done; an edge advances the
+        // chain only from a node that has not finished it, and each node with k > 0 done
+        // descends from an advancing edge into some level at or below k.
+        let grown = r.edges_by_tasks_done.as_ref().expect("edge counts");
+        let advanced = r.advances_by_tasks_done.as_ref().expect("advance counts");
+        assert_eq!(grown.iter().sum::<usize>(), edges, "{grown:?}");
+        assert!(
+            grown.iter().zip(advanced).all(|(g, a)| a <= g),
+            "{advanced:?}"
+        );
+        assert_eq!(advanced[4], 0);
+        let advancing: usize = advanced.iter().sum();
+        assert_eq!(
+            advancing > 0,
+            counts[1..].iter().any(|&c| c > 0),
+            "{advanced:?}"
+        );
     }
     // The report has a row per method, and a progress row for the planner only.
     let rep = report(&recs).unwrap();
@@ -379,4 +396,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let rows: Vec<&str> = rep.progress.iter().map(|r| r.method.as_str()).collect();
     assert_eq!(rows, ["belt-sim:l2"]);
     assert_eq!(rep.progress[0].chains, 3);
+    let share = rep.progress[0].edge_share.clone().expect("edge shares");
+    assert!((share.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{share:?}");
+    assert!(rep.markdown().contains("Where the trees grow"));
 }
