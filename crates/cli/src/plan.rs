@@ -253,7 +253,6 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         "tasks_done": out.tasks_done, "edges": out.edges.len(), "cost": out.cost,
         "nodes": out.nodes, "nodes_by_tasks_done": out.nodes_by_tasks_done,
         "edges_by_tasks_done": out.edges_by_tasks_done,
-        "advances_by_tasks_done": out.advances_by_tasks_done,
         "root_children": out.shape.root_children, "mean_depth": out.shape.mean_depth,
         "max_depth": out.shape.max_depth,
         "goal_redraws": out.goal_redraws, "aimed_edges": out.aimed_edges,

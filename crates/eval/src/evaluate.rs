@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::baselines::{CemConfig, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
 use crate::planning::{
-    ChainProblem, ModelKind, Models, PlanSettings, Replanner, TreeShape, execute,
+    ChainProblem, EdgeCounts, ModelKind, Models, PlanSettings, Replanner, TreeShape, execute,
     execute_replanning, plan_chain,
 };
 use crate::{EvalError, Result};
@@ -311,14 +311,11 @@ pub struct EvalRecord {
     /// records written before the field existed and for the other methods).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nodes_by_tasks_done: Option<Vec<usize>>,
-    /// BELT only: the tree's edges by how many chain tasks their start node's path had done
-    /// (entry `k`), absent as above.
+    /// BELT only: the tree's edges by how many chain tasks their start node's path had done,
+    /// and of those the ones that did the chain's next task and whose goal asked for it
+    /// ([`EdgeCounts`]), absent as above.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub edges_by_tasks_done: Option<Vec<usize>>,
-    /// BELT only: of those edges, the ones that did the chain's next task (entry `k`: from a
-    /// node with `k` done to one with more), absent as above.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub advances_by_tasks_done: Option<Vec<usize>>,
+    pub edges_by_tasks_done: Option<EdgeCounts>,
     /// BELT only: the tree's shape (root expansions, depth), absent as above.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tree_shape: Option<TreeShape>,
@@ -388,7 +385,6 @@ pub fn run_one(
         replans: None,
         nodes_by_tasks_done: None,
         edges_by_tasks_done: None,
-        advances_by_tasks_done: None,
         tree_shape: None,
         policy: Some(models.policy.config().weights_hash.clone()),
     };
@@ -426,7 +422,6 @@ pub fn run_one(
             rec.search_size = Some(plan.nodes);
             rec.nodes_by_tasks_done = Some(std::mem::take(&mut plan.nodes_by_tasks_done));
             rec.edges_by_tasks_done = Some(std::mem::take(&mut plan.edges_by_tasks_done));
-            rec.advances_by_tasks_done = Some(std::mem::take(&mut plan.advances_by_tasks_done));
             rec.tree_shape = Some(plan.shape);
             if plan.solved {
                 let v = if replans > 0 {

@@ -668,14 +668,10 @@ pub struct PlanOutput {
     /// k = 0..=chain length): how far the search got, beyond the best path.
     #[serde(default)]
     pub nodes_by_tasks_done: Vec<usize>,
-    /// Edges by the number of chain tasks their start node's path had done (entry k): where
-    /// the selector grew the tree.
+    /// The tree's edges by the number of chain tasks their start node's path had done: where
+    /// the selector grew the tree, and how often an edge advanced the chain.
     #[serde(default)]
-    pub edges_by_tasks_done: Vec<usize>,
-    /// Of those edges, the ones whose end has done more (entry k: edges that did task k + 1
-    /// from a node with k done): how often an expansion advances the chain.
-    #[serde(default)]
-    pub advances_by_tasks_done: Vec<usize>,
+    pub edges_by_tasks_done: EdgeCounts,
     /// The tree's shape: how deep it grew and how often the root was expanded.
     #[serde(default)]
     pub shape: TreeShape,
@@ -755,12 +751,18 @@ pub fn plan_chain_from(
     )?;
     let end = *result.solution.nodes.last().unwrap_or(&NodeId::ROOT);
     let tasks_done = result.tree[end].progress.next;
+    let tree = &result.tree;
     let progress = TreeProgress::of(
-        result
-            .tree
-            .nodes()
-            .iter()
-            .map(|n| (n.parent, n.progress.next)),
+        tree.nodes().iter().map(|n| {
+            // Whether the edge's goal, as the policy got it at the parent, asks for the
+            // chain's next task there (the aim test of `aim_draws`).
+            let asked = n.parent.zip(n.task.as_ref()).is_some_and(|(p, task)| {
+                let from = &tree[p];
+                let goal = task.composed(&from.state.obs32).goal;
+                aims_at_next_task(&detector, &from.progress, &from.state.obs, &goal)
+            });
+            (n.parent, n.progress.next, asked)
+        }),
         problem.tasks.len(),
     );
     let shape = TreeShape::of(result.tree.nodes().iter().map(|n| n.parent));
@@ -815,43 +817,64 @@ pub fn plan_chain_from(
         nodes: result.stats.nodes,
         nodes_by_tasks_done: progress.nodes,
         edges_by_tasks_done: progress.edges,
-        advances_by_tasks_done: progress.advances,
         shape,
         seconds,
     })
 }
 
+/// A BELT tree's edges by how many chain tasks their start node's path had done (entry k,
+/// k = 0..=length): where the selector grew the tree, how often an edge did the chain's next
+/// task, and whether its goal asked for it.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EdgeCounts {
+    /// Edges grown from nodes with k done.
+    pub grown: Vec<usize>,
+    /// Of those, the edges whose end has done more than k (they did the chain's next task).
+    pub advanced: Vec<usize>,
+    /// Of the grown edges, those whose goal asks for the chain's next task: fed to the chain
+    /// detector after the start node's state, the goal completes it.
+    pub asked: Vec<usize>,
+    /// Of the asked edges, those that advanced.
+    pub asked_advanced: Vec<usize>,
+}
+
 /// A tree's nodes and edges by how many chain tasks their paths have done (entry k: k done,
-/// k = 0..=length): how far the search got, where the selector grew it, and how often an
-/// edge did the chain's next task.
+/// k = 0..=length): how far the search got, and [`EdgeCounts`].
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct TreeProgress {
     /// Nodes whose path has done k tasks.
     pub nodes: Vec<usize>,
-    /// Edges grown from nodes with k done.
-    pub edges: Vec<usize>,
-    /// Of those, the edges whose end has done more than k.
-    pub advances: Vec<usize>,
+    /// The edges, by their start node's count.
+    pub edges: EdgeCounts,
 }
 
 impl TreeProgress {
-    /// The counts of a tree given each node's parent and tasks done, in insertion order
-    /// (every parent before its children; the root has no parent). Counts above `length`
-    /// go to entry `length`.
-    pub fn of(nodes: impl Iterator<Item = (Option<NodeId>, usize)>, length: usize) -> Self {
+    /// The counts of a tree given each node's parent, tasks done and whether its incoming
+    /// edge's goal asked for the next task, in insertion order (every parent before its
+    /// children; the root has no parent). Counts above `length` go to entry `length`.
+    pub fn of(nodes: impl Iterator<Item = (Option<NodeId>, usize, bool)>, length: usize) -> Self {
+        let zeros = || vec![0; length + 1];
         let mut done: Vec<usize> = Vec::new();
         let mut counts = Self {
-            nodes: vec![0; length + 1],
-            edges: vec![0; length + 1],
-            advances: vec![0; length + 1],
+            nodes: zeros(),
+            edges: EdgeCounts {
+                grown: zeros(),
+                advanced: zeros(),
+                asked: zeros(),
+                asked_advanced: zeros(),
+            },
         };
-        for (parent, d) in nodes {
+        for (parent, d, asked) in nodes {
             let d = d.min(length);
             counts.nodes[d] += 1;
             if let Some(&p) = parent.and_then(|p| done.get(p.index())) {
-                counts.edges[p] += 1;
-                if d > p {
-                    counts.advances[p] += 1;
+                let e = &mut counts.edges;
+                let advanced = usize::from(d > p);
+                e.grown[p] += 1;
+                e.advanced[p] += advanced;
+                if asked {
+                    e.asked[p] += 1;
+                    e.asked_advanced[p] += advanced;
                 }
             }
             done.push(d);
@@ -1252,25 +1275,29 @@ mod tests {
     }
 
     #[test]
-    fn tree_progress_counts_nodes_edges_and_advances_by_tasks_done() {
+    fn tree_progress_counts_nodes_edges_advances_and_asks_by_tasks_done() {
         // Chain of 2: root (0) <- 1 (0), root <- 2 (1), 2 <- 3 (1), 2 <- 4 (2), 4 <- 5 (3,
-        // counted as 2), 1 <- 6 (2: two tasks in one edge).
+        // counted as 2), 1 <- 6 (2: two tasks in one edge). Edges 1, 2, 3 and 5 asked for the
+        // next task (a root's flag is ignored).
         let nodes = [
-            (None, 0),
-            (Some(0), 0),
-            (Some(0), 1),
-            (Some(2), 1),
-            (Some(2), 2),
-            (Some(4), 3),
-            (Some(1), 2),
+            (None, 0, true),
+            (Some(0), 0, true),
+            (Some(0), 1, true),
+            (Some(2), 1, true),
+            (Some(2), 2, false),
+            (Some(4), 3, true),
+            (Some(1), 2, false),
         ];
-        let p = TreeProgress::of(nodes.iter().map(|&(q, d)| (q.map(NodeId), d)), 2);
+        let p = TreeProgress::of(nodes.iter().map(|&(q, d, a)| (q.map(NodeId), d, a)), 2);
         assert_eq!(p.nodes, vec![2, 2, 3]);
         // Edges from 0-done nodes: 1, 2, 6; from 1-done: 3, 4; from 2-done: 5.
-        assert_eq!(p.edges, vec![3, 2, 1]);
+        assert_eq!(p.edges.grown, vec![3, 2, 1]);
         // Advancing: 2 and 6 from 0-done, 4 from 1-done; none from the finished node.
-        assert_eq!(p.advances, vec![2, 1, 0]);
-        assert_eq!(p.edges.iter().sum::<usize>(), nodes.len() - 1);
+        assert_eq!(p.edges.advanced, vec![2, 1, 0]);
+        assert_eq!(p.edges.asked, vec![2, 1, 1]);
+        // Asked and advanced: 2 (from 0-done); 3 asked but stayed at 1, 4 advanced unasked.
+        assert_eq!(p.edges.asked_advanced, vec![1, 0, 0]);
+        assert_eq!(p.edges.grown.iter().sum::<usize>(), nodes.len() - 1);
     }
 
     /// Edges that land exactly on their goal.

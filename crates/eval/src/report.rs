@@ -20,7 +20,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::evaluate::EvalRecord;
-use crate::planning::TreeShape;
+use crate::planning::{EdgeCounts, TreeShape};
 use crate::{EvalError, Result};
 
 /// One method's row of Table 1.
@@ -124,6 +124,16 @@ pub struct ProgressRow {
     /// the chain's next task (`None` where there were none), pooled over the chains.
     #[serde(default)]
     pub advance_rate: Option<Vec<Option<f64>>>,
+    /// Entry `k < length`: of those edges, the fraction whose goal asked for the next task.
+    #[serde(default)]
+    pub ask_rate: Option<Vec<Option<f64>>>,
+    /// Entry `k < length`: of the edges whose goal asked for the next task, the fraction that
+    /// did it.
+    #[serde(default)]
+    pub advance_if_asked: Option<Vec<Option<f64>>>,
+    /// Entry `k < length`: of the other edges, the fraction that did it anyway.
+    #[serde(default)]
+    pub advance_if_unasked: Option<Vec<Option<f64>>>,
 }
 
 /// Everything `belt report` writes.
@@ -334,7 +344,15 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
         }
     }
     let total: usize = nodes.iter().sum();
-    let (edges_k, advances_k) = pool_edges(recs, length);
+    let pooled = pool_edges(recs, length);
+    // Per level below `length`: part / whole, `None` where whole is 0.
+    let ratio = |part: fn(&EdgeCounts, usize) -> usize, whole: fn(&EdgeCounts, usize) -> usize| {
+        pooled.as_ref().map(|e| {
+            (0..length)
+                .map(|k| (whole(e, k) > 0).then(|| part(e, k) as f64 / whole(e, k) as f64))
+                .collect()
+        })
+    };
     let shapes: Vec<(usize, &TreeShape)> = recs
         .iter()
         .filter_map(|r| Some((r.search_size?, r.tree_shape.as_ref()?)))
@@ -351,37 +369,42 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
         best_path,
         tree_nodes: (any && total > 0)
             .then(|| nodes.iter().map(|&c| c as f64 / total as f64).collect()),
-        edge_share: edges_k.as_ref().and_then(|e| {
-            let n: usize = e.iter().sum();
-            (n > 0).then(|| e.iter().map(|&c| c as f64 / n as f64).collect())
+        edge_share: pooled.as_ref().and_then(|e| {
+            let n: usize = e.grown.iter().sum();
+            (n > 0).then(|| e.grown.iter().map(|&c| c as f64 / n as f64).collect())
         }),
-        advance_rate: edges_k.zip(advances_k).map(|(e, a)| {
-            e.iter()
-                .zip(&a)
-                .take(length)
-                .map(|(&n, &d)| (n > 0).then(|| d as f64 / n as f64))
-                .collect()
-        }),
+        advance_rate: ratio(|e, k| e.advanced[k], |e, k| e.grown[k]),
+        ask_rate: ratio(|e, k| e.asked[k], |e, k| e.grown[k]),
+        advance_if_asked: ratio(|e, k| e.asked_advanced[k], |e, k| e.asked[k]),
+        advance_if_unasked: ratio(
+            |e, k| e.advanced[k] - e.asked_advanced[k],
+            |e, k| e.grown[k] - e.asked[k],
+        ),
     })
 }
 
-/// The records' edge and advance counts by tasks done, summed entry by entry (`None` where
-/// no record carries them).
-fn pool_edges(recs: &[&EvalRecord], length: usize) -> (Option<Vec<usize>>, Option<Vec<usize>>) {
-    let sum = |get: fn(&EvalRecord) -> Option<&Vec<usize>>| {
-        let mut total: Option<Vec<usize>> = None;
-        for counts in recs.iter().filter_map(|r| get(r)) {
-            let t = total.get_or_insert_with(|| vec![0; length + 1]);
-            for (k, &c) in counts.iter().enumerate() {
-                t[k.min(length)] += c;
+/// The records' [`EdgeCounts`] summed entry by entry (`None` where no record carries them).
+fn pool_edges(recs: &[&EvalRecord], length: usize) -> Option<EdgeCounts> {
+    let mut total: Option<EdgeCounts> = None;
+    for e in recs.iter().filter_map(|r| r.edges_by_tasks_done.as_ref()) {
+        let t = total.get_or_insert_with(|| EdgeCounts {
+            grown: vec![0; length + 1],
+            advanced: vec![0; length + 1],
+            asked: vec![0; length + 1],
+            asked_advanced: vec![0; length + 1],
+        });
+        for (into, from) in [
+            (&mut t.grown, &e.grown),
+            (&mut t.advanced, &e.advanced),
+            (&mut t.asked, &e.asked),
+            (&mut t.asked_advanced, &e.asked_advanced),
+        ] {
+            for (k, &c) in from.iter().enumerate() {
+                into[k.min(length)] += c;
             }
         }
-        total
-    };
-    (
-        sum(|r| r.edges_by_tasks_done.as_ref()),
-        sum(|r| r.advances_by_tasks_done.as_ref()),
-    )
+    }
+    total
 }
 
 fn pct(x: f64) -> String {
@@ -496,16 +519,24 @@ impl Report {
             if !grown.is_empty() {
                 let _ = writeln!(
                     s,
-                    "\nWhere the trees grow: the share of all edges grown from nodes whose path had done 0 / 1 / ... / {len} tasks, and of those edges the share that did the chain's next task (BELT).\n",
+                    "\nWhere the trees grow: the share of all edges grown from nodes whose path had done 0 / 1 / ... / {len} tasks; of those edges, the share that did the chain's next task, the share whose goal asked for it (fed to the chain detector after the edge's start, the goal completes it), and the share that did it when asked and when not (BELT).\n",
                     len = self.length
                 );
                 let _ = writeln!(
                     s,
-                    "| method | edges from nodes with tasks done {k} | of those, next task done {k1} |",
+                    "| method | edges from nodes with tasks done {k} | next task done {k1} | goal asks for it {k1} | done when asked {k1} | done when not asked {k1} |",
                     k = ks.join(" / "),
                     k1 = ks[..self.length].join(" / ")
                 );
-                let _ = writeln!(s, "|---|---|---|");
+                let _ = writeln!(s, "|---|---|---|---|---|---|");
+                let rates = |t: &Option<Vec<Option<f64>>>| {
+                    opt(t.as_ref(), |t| {
+                        t.iter()
+                            .map(|x| opt(*x, |x| format!("{:.1}%", 100.0 * x)))
+                            .collect::<Vec<_>>()
+                            .join(" / ")
+                    })
+                };
                 for r in grown {
                     let share = opt(r.edge_share.as_ref(), |t| {
                         t.iter()
@@ -513,13 +544,16 @@ impl Report {
                             .collect::<Vec<_>>()
                             .join(" / ")
                     });
-                    let adv = opt(r.advance_rate.as_ref(), |t| {
-                        t.iter()
-                            .map(|x| opt(*x, |x| format!("{:.1}%", 100.0 * x)))
-                            .collect::<Vec<_>>()
-                            .join(" / ")
-                    });
-                    let _ = writeln!(s, "| {} | {} | {} |", r.method, share, adv);
+                    let _ = writeln!(
+                        s,
+                        "| {} | {} | {} | {} | {} | {} |",
+                        r.method,
+                        share,
+                        rates(&r.advance_rate),
+                        rates(&r.ask_rate),
+                        rates(&r.advance_if_asked),
+                        rates(&r.advance_if_unasked),
+                    );
                 }
             }
         }
@@ -743,7 +777,6 @@ mod tests {
             replans: None,
             nodes_by_tasks_done: None,
             edges_by_tasks_done: None,
-            advances_by_tasks_done: None,
             tree_shape: None,
         }
     }
@@ -806,14 +839,19 @@ mod tests {
             with(2, 1, Some(vec![2, 6, 2])),
             with(3, 2, None),
         ];
-        // Edges (9 per tree) by their start's tasks done, and those that advanced.
-        for (r, e, a) in [
-            (0, [9, 0, 0], [0, 0, 0]),
-            (1, [7, 2, 0], [3, 0, 0]),
-            (2, [3, 5, 1], [2, 2, 0]),
+        // Edges (9 per tree) by their start's tasks done, those that advanced, those whose
+        // goal asked for the next task, and those asked that advanced.
+        for (r, grown, advanced, asked, asked_advanced) in [
+            (0, [9, 0, 0], [0, 0, 0], [1, 0, 0], [0, 0, 0]),
+            (1, [7, 2, 0], [3, 0, 0], [3, 1, 0], [2, 0, 0]),
+            (2, [3, 5, 1], [2, 2, 0], [1, 4, 0], [1, 2, 0]),
         ] {
-            recs[r].edges_by_tasks_done = Some(e.to_vec());
-            recs[r].advances_by_tasks_done = Some(a.to_vec());
+            recs[r].edges_by_tasks_done = Some(EdgeCounts {
+                grown: grown.to_vec(),
+                advanced: advanced.to_vec(),
+                asked: asked.to_vec(),
+                asked_advanced: asked_advanced.to_vec(),
+            });
         }
         // CEM records a best path but no tree; the oracle records neither.
         recs.push(EvalRecord {
@@ -852,7 +890,17 @@ mod tests {
             belt.advance_rate,
             Some(vec![Some(5.0 / 19.0), Some(2.0 / 7.0)])
         );
-        assert!(md.contains("| belt-task:tdc64 | 70.4% / 25.9% / 3.7% | 26.3% / 28.6% |"));
+        // Asked 5 of 19 and 5 of 7; done when asked 3 of 5 and 2 of 5; when not, 2 of 14
+        // and 0 of 2.
+        assert_eq!(belt.ask_rate, Some(vec![Some(5.0 / 19.0), Some(5.0 / 7.0)]));
+        assert_eq!(belt.advance_if_asked, Some(vec![Some(0.6), Some(0.4)]));
+        assert_eq!(
+            belt.advance_if_unasked,
+            Some(vec![Some(2.0 / 14.0), Some(0.0)])
+        );
+        assert!(md.contains(
+            "| belt-task:tdc64 | 70.4% / 25.9% / 3.7% | 26.3% / 28.6% | 26.3% / 71.4% | 60.0% / 40.0% | 14.3% / 0.0% |"
+        ));
         assert_eq!(
             (cem.edge_share.clone(), cem.advance_rate.clone()),
             (None, None)

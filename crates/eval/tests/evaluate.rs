@@ -374,20 +374,21 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         // Every edge is counted once, by its start node's tasks done; an edge advances the
         // chain only from a node that has not finished it, and each node with k > 0 done
         // descends from an advancing edge into some level at or below k.
-        let grown = r.edges_by_tasks_done.as_ref().expect("edge counts");
-        let advanced = r.advances_by_tasks_done.as_ref().expect("advance counts");
-        assert_eq!(grown.iter().sum::<usize>(), edges, "{grown:?}");
-        assert!(
-            grown.iter().zip(advanced).all(|(g, a)| a <= g),
-            "{advanced:?}"
-        );
-        assert_eq!(advanced[4], 0);
-        let advancing: usize = advanced.iter().sum();
-        assert_eq!(
-            advancing > 0,
-            counts[1..].iter().any(|&c| c > 0),
-            "{advanced:?}"
-        );
+        let e = r.edges_by_tasks_done.as_ref().expect("edge counts");
+        assert_eq!(e.grown.iter().sum::<usize>(), edges, "{e:?}");
+        for k in 0..5 {
+            assert!(
+                e.advanced[k] <= e.grown[k] && e.asked[k] <= e.grown[k],
+                "{e:?}"
+            );
+            assert!(
+                e.asked_advanced[k] <= e.asked[k].min(e.advanced[k]),
+                "{e:?}"
+            );
+        }
+        assert_eq!((e.advanced[4], e.asked[4]), (0, 0), "{e:?}");
+        let advancing: usize = e.advanced.iter().sum();
+        assert_eq!(advancing > 0, counts[1..].iter().any(|&c| c > 0), "{e:?}");
     }
     // The report has a row per method, and a progress row for the planner only.
     let rep = report(&recs).unwrap();
