@@ -1277,15 +1277,15 @@ mod tests {
     #[test]
     fn tree_progress_counts_nodes_edges_advances_and_asks_by_tasks_done() {
         // Chain of 2: root (0) <- 1 (0), root <- 2 (1), 2 <- 3 (1), 2 <- 4 (2), 4 <- 5 (3,
-        // counted as 2), 1 <- 6 (2: two tasks in one edge). Edges 1, 2, 3 and 5 asked for the
-        // next task (a root's flag is ignored).
+        // counted as 2), 1 <- 6 (2: two tasks in one edge). Edges 1, 2 and 3 asked for the
+        // next task; nothing asks past the chain's end, and a root's flag is ignored.
         let nodes = [
             (None, 0, true),
             (Some(0), 0, true),
             (Some(0), 1, true),
             (Some(2), 1, true),
             (Some(2), 2, false),
-            (Some(4), 3, true),
+            (Some(4), 3, false),
             (Some(1), 2, false),
         ];
         let p = TreeProgress::of(nodes.iter().map(|&(q, d, a)| (q.map(NodeId), d, a)), 2);
@@ -1294,7 +1294,7 @@ mod tests {
         assert_eq!(p.edges.grown, vec![3, 2, 1]);
         // Advancing: 2 and 6 from 0-done, 4 from 1-done; none from the finished node.
         assert_eq!(p.edges.advanced, vec![2, 1, 0]);
-        assert_eq!(p.edges.asked, vec![2, 1, 1]);
+        assert_eq!(p.edges.asked, vec![2, 1, 0]);
         // Asked and advanced: 2 (from 0-done); 3 asked but stayed at 1, 4 advanced unasked.
         assert_eq!(p.edges.asked_advanced, vec![1, 0, 0]);
         assert_eq!(p.edges.grown.iter().sum::<usize>(), nodes.len() - 1);
