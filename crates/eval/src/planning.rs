@@ -838,6 +838,19 @@ pub struct EdgeCounts {
     pub asked_advanced: Vec<usize>,
 }
 
+impl EdgeCounts {
+    /// All counts zero, entries 0..=`length`.
+    pub fn zeros(length: usize) -> Self {
+        let z = vec![0; length + 1];
+        Self {
+            grown: z.clone(),
+            advanced: z.clone(),
+            asked: z.clone(),
+            asked_advanced: z,
+        }
+    }
+}
+
 /// A tree's nodes and edges by how many chain tasks their paths have done (entry k: k done,
 /// k = 0..=length): how far the search got, and [`EdgeCounts`].
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -853,16 +866,10 @@ impl TreeProgress {
     /// edge's goal asked for the next task, in insertion order (every parent before its
     /// children; the root has no parent). Counts above `length` go to entry `length`.
     pub fn of(nodes: impl Iterator<Item = (Option<NodeId>, usize, bool)>, length: usize) -> Self {
-        let zeros = || vec![0; length + 1];
         let mut done: Vec<usize> = Vec::new();
         let mut counts = Self {
-            nodes: zeros(),
-            edges: EdgeCounts {
-                grown: zeros(),
-                advanced: zeros(),
-                asked: zeros(),
-                asked_advanced: zeros(),
-            },
+            nodes: vec![0; length + 1],
+            edges: EdgeCounts::zeros(length),
         };
         for (parent, d, asked) in nodes {
             let d = d.min(length);

@@ -339,9 +339,7 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
     let mut any = false;
     for counts in recs.iter().filter_map(|r| r.nodes_by_tasks_done.as_ref()) {
         any = true;
-        for (k, &c) in counts.iter().enumerate() {
-            nodes[k.min(length)] += c;
-        }
+        add_counts(&mut nodes, counts);
     }
     let total: usize = nodes.iter().sum();
     let pooled = pool_edges(recs, length);
@@ -387,24 +385,29 @@ fn progress_row(method: &str, recs: &[&EvalRecord], length: usize) -> Option<Pro
 fn pool_edges(recs: &[&EvalRecord], length: usize) -> Option<EdgeCounts> {
     let mut total: Option<EdgeCounts> = None;
     for e in recs.iter().filter_map(|r| r.edges_by_tasks_done.as_ref()) {
-        let t = total.get_or_insert_with(|| EdgeCounts {
-            grown: vec![0; length + 1],
-            advanced: vec![0; length + 1],
-            asked: vec![0; length + 1],
-            asked_advanced: vec![0; length + 1],
-        });
-        for (into, from) in [
-            (&mut t.grown, &e.grown),
-            (&mut t.advanced, &e.advanced),
-            (&mut t.asked, &e.asked),
-            (&mut t.asked_advanced, &e.asked_advanced),
-        ] {
-            for (k, &c) in from.iter().enumerate() {
-                into[k.min(length)] += c;
-            }
-        }
+        let t = total.get_or_insert_with(|| EdgeCounts::zeros(length));
+        add_counts(&mut t.grown, &e.grown);
+        add_counts(&mut t.advanced, &e.advanced);
+        add_counts(&mut t.asked, &e.asked);
+        add_counts(&mut t.asked_advanced, &e.asked_advanced);
     }
     total
+}
+
+/// Adds counts by tasks done into `into`; entries past its end go to its last entry (the
+/// chain's length).
+fn add_counts(into: &mut [usize], from: &[usize]) {
+    let last = into.len() - 1;
+    for (k, &c) in from.iter().enumerate() {
+        into[k.min(last)] += c;
+    }
+}
+
+/// Fractions as "12.5% / 3.0% / ..." ("--" for a missing one).
+fn shares(xs: impl Iterator<Item = Option<f64>>) -> String {
+    xs.map(|x| opt(x, |x| format!("{:.1}%", 100.0 * x)))
+        .collect::<Vec<_>>()
+        .join(" / ")
 }
 
 fn pct(x: f64) -> String {
@@ -490,10 +493,7 @@ impl Report {
             for r in &self.progress {
                 let counts: Vec<String> = r.best_path.iter().map(|c| c.to_string()).collect();
                 let tree = opt(r.tree_nodes.as_ref(), |t| {
-                    t.iter()
-                        .map(|&x| format!("{:.1}%", 100.0 * x))
-                        .collect::<Vec<_>>()
-                        .join(" / ")
+                    shares(t.iter().copied().map(Some))
                 });
                 let depth = match (r.mean_depth, r.max_depth) {
                     (Some(a), Some(b)) => format!("{a:.1} / {b:.1}"),
@@ -529,20 +529,11 @@ impl Report {
                     k1 = ks[..self.length].join(" / ")
                 );
                 let _ = writeln!(s, "|---|---|---|---|---|---|");
-                let rates = |t: &Option<Vec<Option<f64>>>| {
-                    opt(t.as_ref(), |t| {
-                        t.iter()
-                            .map(|x| opt(*x, |x| format!("{:.1}%", 100.0 * x)))
-                            .collect::<Vec<_>>()
-                            .join(" / ")
-                    })
-                };
+                let rates =
+                    |t: &Option<Vec<Option<f64>>>| opt(t.as_ref(), |t| shares(t.iter().copied()));
                 for r in grown {
                     let share = opt(r.edge_share.as_ref(), |t| {
-                        t.iter()
-                            .map(|&x| format!("{:.1}%", 100.0 * x))
-                            .collect::<Vec<_>>()
-                            .join(" / ")
+                        shares(t.iter().copied().map(Some))
                     });
                     let _ = writeln!(
                         s,
