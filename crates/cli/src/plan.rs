@@ -147,7 +147,8 @@ pub struct PlanArgs {
     /// Propagator: sim (policy in MuJoCo), task (task model) or action (action model).
     #[arg(long, default_value = "sim")]
     model: String,
-    /// Node selector: tdc, l2 or uniform.
+    /// Node selector: tdc, l2, uniform, or oracle (the task detectors' distance in place of
+    /// the TDC; a diagnostic, not the paper's).
     #[arg(long, default_value = "tdc")]
     selector: String,
     /// Prefer, among the nodes the TDC selector finds eligible, those whose path has done
@@ -446,7 +447,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
-    /// `:tdc<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+replan<r>`, `+hold<h>`), cem-sim,
+    /// `:tdc<d>`, `:oracle<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+replan<r>`, `+hold<h>`), cem-sim,
     /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
     #[arg(
         long,

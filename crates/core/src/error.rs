@@ -37,7 +37,7 @@ pub enum ConfigError {
     )]
     BadCutoff(f64),
     /// A selector name that is not known.
-    #[error("unknown selector '{0}'; accepted: tdc, l2, uniform")]
+    #[error("unknown selector '{0}'; accepted: tdc, l2, uniform, oracle")]
     UnknownSelector(String),
 }
 

@@ -78,13 +78,21 @@ pub enum SelectorKind {
     L2,
     /// [`Uniform`].
     Uniform,
+    /// [`TdcCutoff`] with this cutoff over a distance the environment computes from what it
+    /// knows (an oracle, not a learned TDC): how far a TDC that is never wrong about the
+    /// environment's tasks would take the search. For diagnosis; not in the paper.
+    Oracle {
+        /// The cutoff `d_cutoff`, in control steps.
+        d_cutoff: f64,
+    },
 }
 
 impl SelectorKind {
-    /// Parse "tdc", "l2" or "uniform"; `d_cutoff` is used for "tdc".
+    /// Parse "tdc", "l2", "uniform" or "oracle"; `d_cutoff` is used for "tdc" and "oracle".
     pub fn parse(name: &str, d_cutoff: f64) -> Result<Self, ConfigError> {
         match name {
             "tdc" => Ok(Self::Tdc { d_cutoff }),
+            "oracle" => Ok(Self::Oracle { d_cutoff }),
             "l2" => Ok(Self::L2),
             "uniform" => Ok(Self::Uniform),
             other => Err(ConfigError::UnknownSelector(other.to_string())),
@@ -97,6 +105,7 @@ impl SelectorKind {
             Self::Tdc { .. } => "tdc",
             Self::L2 => "l2",
             Self::Uniform => "uniform",
+            Self::Oracle { .. } => "oracle",
         }
     }
 }

@@ -127,6 +127,11 @@ fn invalid_configuration_is_a_typed_error() {
         SelectorKind::parse("nearest", 64.0),
         Err(ConfigError::UnknownSelector(_))
     ));
+    assert_eq!(
+        SelectorKind::parse("oracle", 32.0).unwrap(),
+        SelectorKind::Oracle { d_cutoff: 32.0 }
+    );
+    assert_eq!(SelectorKind::Oracle { d_cutoff: 32.0 }.name(), "oracle");
 }
 
 #[test]

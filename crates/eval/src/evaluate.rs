@@ -93,8 +93,8 @@ fn hold_suffix(hold: u32) -> String {
 }
 
 impl Method {
-    /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:l2`,
-    /// `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
+    /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:oracle<d>`
+    /// (the task oracle of [`crate::oracle`] in place of the TDC), `:l2`, `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
     /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
     /// `+aim<n>`, its [`PlannerConfig::aim_draws`], `+replan<r>`, replans per execution,
     /// `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
@@ -104,7 +104,7 @@ impl Method {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
-            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+replan<r>][+hold<h>], \
+            accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:oracle<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+replan<r>][+hold<h>], \
                        cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h >= 1)",
         };
         let mut parts = s.split('+');
@@ -155,11 +155,14 @@ impl Method {
             Some("l2") => SelectorKind::L2,
             Some("uniform") => SelectorKind::Uniform,
             Some(t) => {
-                let d: f64 = t
-                    .strip_prefix("tdc")
-                    .and_then(|d| d.parse().ok())
-                    .ok_or_else(bad)?;
-                SelectorKind::Tdc { d_cutoff: d }
+                let cutoff = |prefix: &str| t.strip_prefix(prefix).and_then(|d| d.parse().ok());
+                if let Some(d_cutoff) = cutoff("tdc") {
+                    SelectorKind::Tdc { d_cutoff }
+                } else if let Some(d_cutoff) = cutoff("oracle") {
+                    SelectorKind::Oracle { d_cutoff }
+                } else {
+                    return Err(bad());
+                }
             }
         };
         match head {
@@ -206,6 +209,7 @@ impl Method {
             } => {
                 let sel = match selector {
                     SelectorKind::Tdc { d_cutoff } => format!("tdc{d_cutoff}"),
+                    SelectorKind::Oracle { d_cutoff } => format!("oracle{d_cutoff}"),
                     SelectorKind::L2 => "l2".into(),
                     SelectorKind::Uniform => "uniform".into(),
                 };

@@ -10,6 +10,7 @@
 //!   Parquet writer).
 //! - [`goal_reaching`]: the Learning-from-Play 18-task goal-reaching benchmark of a policy.
 //! - [`model_checks`]: held-out checks of the task and action models.
+//! - [`oracle`]: the oracle temporal distance from the task detectors (a diagnostic).
 //! - [`report`]: Table 1, Table 2 and the bias figure from evaluation records.
 //! - [`rollouts`]: D_π, policy rollouts towards play goals ([`rollouts::collect_rollouts`]).
 //! - [`planning`]: BELT on the playground: node states, tasks, goal samples, the simulator
@@ -23,6 +24,7 @@ pub mod evaluate;
 pub mod goal_reaching;
 pub mod layout;
 pub mod model_checks;
+pub mod oracle;
 pub mod planning;
 pub mod play;
 pub mod report;

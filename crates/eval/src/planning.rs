@@ -727,6 +727,9 @@ pub fn plan_chain_from(
             })?;
             Box::new(TdcCutoff::new((**tdc).clone(), d_cutoff)?)
         }
+        SelectorKind::Oracle { d_cutoff } => {
+            Box::new(TdcCutoff::new(crate::oracle::TaskOracle::new(), d_cutoff)?)
+        }
         SelectorKind::L2 => Box::new(NearestL2::new()),
         SelectorKind::Uniform => Box::new(Uniform::new()),
     };

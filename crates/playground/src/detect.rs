@@ -123,10 +123,7 @@ impl Thresholds {
     /// The block's coarse region in an observation.
     pub fn region(&self, o: &Observation) -> Region {
         let [x, y, z] = o.block_pos();
-        let over_desk = x.abs() < DESK_HALF_EXTENTS[0]
-            && y > -DESK_HALF_EXTENTS[1]
-            && y < LEFT_COMPARTMENT[1][0] - 0.02;
-        if over_desk && z > 0.0 && z < self.desk_rest_z {
+        if self.over_desk(o) && z < self.desk_rest_z {
             return Region::Desk;
         }
         let dy = DRAWER_CLOSED_POS[1] - o.drawer_opening();
@@ -144,6 +141,16 @@ impl Thresholds {
             }
         }
         Region::Elsewhere
+    }
+
+    /// Whether the block's centre is over the desk's free surface (in front of the shelf), at
+    /// any height above it: resting there ([`Region::Desk`]), held or falling.
+    pub fn over_desk(&self, o: &Observation) -> bool {
+        let [x, y, z] = o.block_pos();
+        x.abs() < DESK_HALF_EXTENTS[0]
+            && y > -DESK_HALF_EXTENTS[1]
+            && y < LEFT_COMPARTMENT[1][0] - 0.02
+            && z > 0.0
     }
 
     /// Whether the block's long axis is horizontal.
@@ -188,7 +195,7 @@ impl Thresholds {
 }
 
 /// Signed angle (rad) from the horizontal projection of `a` to that of `b`, in (-pi, pi].
-fn planar_angle(a: [f64; 3], b: [f64; 3]) -> f64 {
+pub fn planar_angle(a: [f64; 3], b: [f64; 3]) -> f64 {
     let cross = a[0] * b[1] - a[1] * b[0];
     let dot = a[0] * b[0] + a[1] * b[1];
     cross.atan2(dot)

@@ -131,6 +131,43 @@ pub fn symbolic_state(o: &Observation, th: &Thresholds) -> Option<SymState> {
     ))
 }
 
+/// The symbolic state nearest to what an observation shows: [`symbolic_state`] where that is
+/// defined; otherwise a drawer or door in between counts as at the end it is nearer, and a
+/// block held or tilted over the desk as on the desk in its third (upright if its long axis
+/// is vertical, else flat). `None` only where the block is off the desk, drawer and shelf.
+pub fn nearest_symbolic_state(o: &Observation, th: &Thresholds) -> Option<SymState> {
+    if let Some(s) = symbolic_state(o, th) {
+        return Some(s);
+    }
+    let drawer = drawer_of(o, th).unwrap_or(
+        if o.drawer_opening() > 0.5 * (th.drawer_open + th.drawer_closed) {
+            Drawer::Open
+        } else {
+            Drawer::Closed
+        },
+    );
+    let door = door_of(o, th).unwrap_or(
+        if o.door_position() > 0.5 * (th.door_left + th.door_right) {
+            Door::Right
+        } else {
+            Door::Left
+        },
+    );
+    let block = match block_of(o, th) {
+        Some(b) => b,
+        None if th.over_desk(o) => Block::OnDesk {
+            pose: if th.is_upright(o) {
+                Pose::Upright
+            } else {
+                Pose::Flat
+            },
+            spot: desk_spot(o.block_pos()[0]),
+        },
+        None => return None,
+    };
+    Some(SymState::new(drawer, door, block))
+}
+
 fn drawer_of(o: &Observation, th: &Thresholds) -> Option<Drawer> {
     let d = o.drawer_opening();
     if d > th.drawer_open {

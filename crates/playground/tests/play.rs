@@ -150,3 +150,43 @@ fn binary_gripper_commands_leave_no_half_open_reaches() {
     assert!(binary <= 8, "{binary} distinct gripper commands");
     assert!(uniform > 20, "{uniform} distinct gripper commands");
 }
+
+/// Every reset state reads back as itself, exactly and as the nearest state; a scene in
+/// between reads as the nearest end (a drawer most of the way open, a block lifted over the
+/// desk), and only a block off the furniture has no nearest state.
+#[test]
+fn reset_scenes_read_back_as_their_symbolic_state() {
+    use belt_playground::Playground;
+    use belt_playground::detect::Thresholds;
+    use belt_playground::layout::idx;
+    use belt_playground::play::{nearest_symbolic_state, symbolic_state};
+    use belt_playground::skills::start_pose_for;
+    use belt_playground::symbolic::{Block, Drawer, SymState};
+    use rand::SeedableRng;
+
+    let th = Thresholds::default();
+    let mut env = Playground::new().expect("env");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for s in SymState::all() {
+        let o = env
+            .reset_to_pose(&start_pose_for(&s, &mut rng))
+            .expect("reset");
+        assert_eq!(symbolic_state(&o, &th), Some(s), "{s}");
+        assert_eq!(nearest_symbolic_state(&o, &th), Some(s), "{s}");
+        if s.drawer == Drawer::Closed {
+            let mut ajar = o;
+            ajar.0[idx::DRAWER] = 0.8 * th.drawer_open;
+            assert_eq!(symbolic_state(&ajar, &th), None, "{s}");
+            let near = nearest_symbolic_state(&ajar, &th).expect("nearest");
+            assert_eq!(near.drawer, Drawer::Open, "{s}");
+        }
+        if let Block::OnDesk { .. } = s.block {
+            let mut lifted = o;
+            lifted.0[idx::BLOCK_POS + 2] += 0.1;
+            assert_eq!(nearest_symbolic_state(&lifted, &th), Some(s), "{s}");
+            let mut fallen = o;
+            fallen.0[idx::BLOCK_POS] = 3.0;
+            assert_eq!(nearest_symbolic_state(&fallen, &th), None, "{s}");
+        }
+    }
+}

@@ -119,7 +119,9 @@ pub struct ExperimentSummary {
 
 fn make_selector(kind: SelectorKind, world: &Arc<World>) -> Result<Box<dyn Selector>, ConfigError> {
     Ok(match kind {
-        SelectorKind::Tdc { d_cutoff } => {
+        // The maze's TDC is computed from the maze's own geometry and rules, so it is also
+        // the maze's oracle distance.
+        SelectorKind::Tdc { d_cutoff } | SelectorKind::Oracle { d_cutoff } => {
             Box::new(TdcCutoff::new(MazeTdc::new(world.clone()), d_cutoff)?)
         }
         SelectorKind::L2 => Box::new(NearestL2::new()),
