@@ -94,7 +94,8 @@ fn hold_suffix(hold: u32) -> String {
 
 impl Method {
     /// Parses `belt-sim`, `belt-task`, `belt-action` (optionally `:tdc<d>`, `:oracle<d>`
-    /// (the task oracle of [`crate::oracle`] in place of the TDC), `:l2`, `:uniform`; default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
+    /// (the task oracle of [`crate::oracle`] in place of the TDC), `:l2`, `:uniform`;
+    /// default `:tdc<default_cutoff>`; then optionally `+progress`, the planner's
     /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
     /// `+aim<n>`, its [`PlannerConfig::aim_draws`], `+replan<r>`, replans per execution,
     /// `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
