@@ -723,7 +723,7 @@ pub fn plan_chain_from(
             let tdc = models.tdc.as_ref().ok_or(EvalError::Parameter {
                 name: "selector",
                 value: "tdc".into(),
-                accepted: "l2 or uniform, or tdc with a TDC model loaded",
+                accepted: "l2, uniform or oracle, or tdc with a TDC model loaded",
             })?;
             Box::new(TdcCutoff::new((**tdc).clone(), d_cutoff)?)
         }

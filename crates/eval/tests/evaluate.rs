@@ -68,6 +68,37 @@ fn sim_plans_are_deterministic_and_execute_from_the_start() {
     assert_eq!(v1.len(), 2);
 }
 
+/// The oracle selector plans without a TDC, deterministically; the TDC selector without one
+/// is an error that names what it needs.
+#[test]
+fn oracle_plans_need_no_tdc_and_are_deterministic() {
+    let mut m = models();
+    m.tdc = None;
+    let problem = ChainProblem::new(vec![Task::OpenDrawer, Task::PushRed], 3).unwrap();
+    let settings = |selector| PlanSettings {
+        model: ModelKind::Sim,
+        selector,
+        compose: false,
+        shortcut: false,
+        planner: small_planner(),
+        seed: 5,
+    };
+    let oracle = settings(SelectorKind::Oracle { d_cutoff: 64.0 });
+    let a = plan_chain(&problem, &m, &oracle).unwrap();
+    let b = plan_chain(&problem, &m, &oracle).unwrap();
+    assert_eq!(a.edges, b.edges);
+    assert_eq!(a.states, b.states);
+    assert_eq!(a.nodes, 25);
+    let e = plan_chain(
+        &problem,
+        &m,
+        &settings(SelectorKind::Tdc { d_cutoff: 64.0 }),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("TDC model"), "{e}");
+}
+
 #[test]
 fn scripted_goals_complete_the_chain_and_cem_spends_its_budget() {
     let m = models();
