@@ -20,15 +20,16 @@ pub const ORACLE_FIRST_BIN: usize = 5;
 
 /// The temporal distance from a node to a goal, from the number of the playground's tasks
 /// that take the node's scene to the goal's: `k` tasks put all the probability in class
-/// `ORACLE_FIRST_BIN + k` (the last class at most, and for a goal no sequence of tasks
-/// reaches). The selector's fallback (no node eligible) then takes a node that needs the
-/// fewest tasks.
+/// `ORACLE_FIRST_BIN + k`. Four tasks or more share the last class with the goals that no
+/// sequence of tasks reaches. The selector's fallback (no node eligible) then takes a node
+/// that needs the fewest tasks, up to three.
 ///
 /// The count ([`TaskOracle::tasks_between`]) is the shortest path between the two scenes'
 /// symbolic states ([`nearest_symbolic_state`]) over the tasks' preconditions and effects,
 /// plus one press for each light on in the goal but not at the node (the transient tasks),
-/// one grasp where the goal holds the block and the node does not, and the quarter turns
-/// between the two blocks' headings where both lie flat on the desk. It judges tasks only:
+/// one grasp where the goal holds the block lifted and the symbolic states are the same, and
+/// the quarter turns between the two blocks' headings where both lie flat on the desk (as
+/// the rotation detectors count them: a half turn is two). It judges tasks only:
 /// two scenes that differ by no task (the arm elsewhere, the block nudged) are as close as
 /// two equal ones, however far the arm must travel.
 #[derive(Debug, Clone)]
@@ -69,7 +70,11 @@ impl TaskOracle {
                     let Ok(next) = t.apply(&states[s]) else {
                         continue;
                     };
-                    let b = states.iter().position(|x| *x == next).unwrap_or(s);
+                    // `SymState::all` lists every symbolic state, so `next` is found.
+                    let Some(b) = states.iter().position(|x| *x == next) else {
+                        debug_assert!(false, "{next} is not in SymState::all");
+                        continue;
+                    };
                     if hops[a * n + b] == u8::MAX {
                         hops[a * n + b] = d + 1;
                         queue.push_back(b);
@@ -105,7 +110,14 @@ impl TaskOracle {
         }
         let (f, t) = (&from.obs, &to.obs);
         let presses = (0..3).filter(|&i| t.light_on(i) && !f.light_on(i)).count();
-        let grasp = usize::from(self.th.grasped(t) && !self.th.grasped(f));
+        // A grasp that leaves the symbolic state as it was (grasp flat / upright: the goal
+        // holds the block lifted above where the node has it, as their detectors ask). A
+        // goal that holds the block where a move put it (lifted out of the drawer) counts
+        // that move only.
+        let lifted = t.block_pos()[2] > f.block_pos()[2] + self.th.lift_height
+            && self.th.held(t)
+            && !self.th.held(f);
+        let grasp = usize::from(hops == 0 && lifted);
         let flat = |s: &SymState| {
             matches!(
                 s.block,
@@ -199,6 +211,7 @@ mod tests {
     use super::*;
     use belt_core::{NodeId, PlanRng, Selector, TdcCutoff, TemporalBins};
     use belt_playground::layout::idx;
+    use belt_playground::play::symbolic_state;
     use rand::SeedableRng;
 
     /// A scene with the drawer at `drawer` (m), the red light on or off, and the block flat
@@ -235,9 +248,21 @@ mod tests {
         assert_eq!(o.tasks_between(&closed, &open_red), Some(2));
         assert_eq!(o.tasks_between(&open_red, &closed), Some(1));
         assert_eq!(o.tasks_between(&closed, &closed), Some(0));
-        // A drawer in between counts as the end it is nearer.
-        let ajar = obs(&scene(0.8 * open(), false, 0.0));
+        // A drawer in between its thresholds counts as at the end whose threshold is nearer.
+        let th = Thresholds::default();
+        let ajar = obs(&scene(0.8 * th.drawer_open, false, 0.0));
+        assert_eq!(symbolic_state(&ajar, &th), None);
         assert_eq!(o.tasks_between(&closed, &ajar), Some(1));
+        let shut = obs(&scene(1.2 * th.drawer_closed, false, 0.0));
+        assert_eq!(symbolic_state(&shut, &th), None);
+        assert_eq!(o.tasks_between(&closed, &shut), Some(0));
+        // A grasp: the goal holds the block lifted where the node has it resting.
+        let mut held = closed;
+        held.0[idx::BLOCK_POS + 2] += 2.0 * th.lift_height;
+        let block = held.block_pos();
+        held.0[idx::EE_POS..idx::EE_POS + 3].copy_from_slice(&block);
+        assert_eq!(o.tasks_between(&closed, &held), Some(1));
+        assert_eq!(o.tasks_between(&held, &closed), Some(0));
         // Quarter turns: one for 90 degrees, two for 180, none for a nudge.
         let turned = |yaw: f64| obs(&scene(0.0, false, yaw));
         assert_eq!(o.tasks_between(&closed, &turned(1.5)), Some(1));

@@ -278,8 +278,10 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
     let mut bias = Vec::new();
     for (method, chains) in &by {
         // The bias figure compares the paper's selection rules; a method with options that are
-        // not in the paper (`+progress`, `+aim<n>`, `+compose`, `+hold<h>`, ...) is not one.
-        let Some(rest) = method.strip_prefix("belt-").filter(|r| !r.contains('+')) else {
+        // not in the paper (`+progress`, `+aim<n>`, `+compose`, `+hold<h>`, ...) is not one,
+        // nor is the oracle distance (`:oracle<d>`).
+        let paper = |r: &&str| !r.contains('+') && !r.contains(":oracle");
+        let Some(rest) = method.strip_prefix("belt-").filter(paper) else {
             continue;
         };
         let Some((model, sel)) = rest.split_once(':') else {

@@ -68,8 +68,8 @@ fn sim_plans_are_deterministic_and_execute_from_the_start() {
     assert_eq!(v1.len(), 2);
 }
 
-/// The oracle selector plans without a TDC, deterministically; the TDC selector without one
-/// is an error that names what it needs.
+/// The oracle selector plans without a TDC, deterministically, and not as uniform selection
+/// does; the TDC selector without a TDC is an error that names what it needs.
 #[test]
 fn oracle_plans_need_no_tdc_and_are_deterministic() {
     let mut m = models();
@@ -89,6 +89,10 @@ fn oracle_plans_need_no_tdc_and_are_deterministic() {
     assert_eq!(a.edges, b.edges);
     assert_eq!(a.states, b.states);
     assert_eq!(a.nodes, 25);
+    // The oracle, not a fallback, chose the nodes: the same seed with uniform selection
+    // returns another path.
+    let uniform = plan_chain(&problem, &m, &settings(SelectorKind::Uniform)).unwrap();
+    assert_ne!(a.edges, uniform.edges);
     let e = plan_chain(
         &problem,
         &m,

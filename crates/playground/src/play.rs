@@ -132,9 +132,11 @@ pub fn symbolic_state(o: &Observation, th: &Thresholds) -> Option<SymState> {
 }
 
 /// The symbolic state nearest to what an observation shows: [`symbolic_state`] where that is
-/// defined; otherwise a drawer or door in between counts as at the end it is nearer, and a
+/// defined; otherwise a drawer or door between its two thresholds counts as at the end
+/// whose threshold is nearer, and a
 /// block held or tilted over the desk as on the desk in its third (upright if its long axis
-/// is vertical, else flat). `None` only where the block is off the desk, drawer and shelf.
+/// is vertical, else flat). `None` where the block is in none of the regions and not over
+/// the desk (fallen off the furniture, or lifted above the drawer or the shelf).
 pub fn nearest_symbolic_state(o: &Observation, th: &Thresholds) -> Option<SymState> {
     if let Some(s) = symbolic_state(o, th) {
         return Some(s);
