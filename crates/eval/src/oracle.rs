@@ -1,5 +1,5 @@
-//! The oracle temporal distance: what a TDC that is never wrong about the playground's tasks
-//! would tell the selector. Not in the paper; a diagnostic (`belt-task:oracle64`): how far
+//! The oracle temporal distance: what a TDC that counts the playground's tasks exactly would
+//! tell the selector. Not in the paper; a diagnostic (`belt-task:oracle64`): how far
 //! BELT's selection rule gets when the distance it is given counts the tasks exactly.
 
 use std::collections::VecDeque;
@@ -7,10 +7,11 @@ use std::collections::VecDeque;
 use belt_core::{BoxError, NUM_BINS, TemporalDistance};
 use belt_playground::Observation;
 use belt_playground::detect::{Thresholds, planar_angle};
-use belt_playground::layout::OBS_DIM;
 use belt_playground::play::nearest_symbolic_state;
 use belt_playground::symbolic::{Block, Pose, SymState};
 use belt_playground::task::Task;
+
+use crate::planning::PgState;
 
 /// The class given to a goal that needs no task from a node: the bin holding 16-31 steps.
 /// Each further task moves the distance one bin (a doubling) up, to the last class, so under
@@ -141,19 +142,9 @@ impl TaskOracle {
             .map_or(NUM_BINS - 1, |k| (ORACLE_FIRST_BIN + k).min(NUM_BINS - 1))
     }
 
-    fn observation(what: &str, v: &[f32]) -> Result<Observation, BoxError> {
-        if v.len() != OBS_DIM {
-            return Err(format!(
-                "the oracle distance got a {what} observation of {} entries; the playground's have {OBS_DIM}",
-                v.len()
-            )
-            .into());
-        }
-        let mut o = Observation::default();
-        for (d, &s) in o.0.iter_mut().zip(v) {
-            *d = f64::from(s);
-        }
-        Ok(o)
+    /// A node's or goal's observation, checked as a planner state is.
+    fn observation(v: &[f32]) -> Result<Observation, BoxError> {
+        Ok(Observation(PgState::from_f32(v)?.obs))
     }
 
     fn one_hot(class: usize) -> [f32; NUM_BINS] {
@@ -169,7 +160,7 @@ impl TemporalDistance for TaskOracle {
     }
 
     fn insert(&mut self, observation: &[f32]) -> Result<(), BoxError> {
-        let o = Self::observation("node", observation)?;
+        let o = Self::observation(observation)?;
         self.nodes.push(self.scene(o));
         Ok(())
     }
@@ -179,7 +170,7 @@ impl TemporalDistance for TaskOracle {
     }
 
     fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
-        let g = self.scene(Self::observation("goal", goal)?);
+        let g = self.scene(Self::observation(goal)?);
         for (o, n) in out.iter_mut().zip(&self.nodes) {
             *o = Self::one_hot(self.class(n, &g));
         }
@@ -192,7 +183,7 @@ impl TemporalDistance for TaskOracle {
         order: &[u32],
         visit: &mut dyn FnMut(usize, &[f32; NUM_BINS]) -> bool,
     ) -> Result<(), BoxError> {
-        let g = self.scene(Self::observation("goal", goal)?);
+        let g = self.scene(Self::observation(goal)?);
         for &i in order {
             let n = self
                 .nodes
@@ -210,7 +201,7 @@ impl TemporalDistance for TaskOracle {
 mod tests {
     use super::*;
     use belt_core::{NodeId, PlanRng, Selector, TdcCutoff, TemporalBins};
-    use belt_playground::layout::idx;
+    use belt_playground::layout::{OBS_DIM, idx};
     use belt_playground::play::symbolic_state;
     use rand::SeedableRng;
 
@@ -231,7 +222,7 @@ mod tests {
     }
 
     fn obs(v: &[f32; OBS_DIM]) -> Observation {
-        TaskOracle::observation("test", v).unwrap()
+        TaskOracle::observation(v).unwrap()
     }
 
     fn open() -> f64 {

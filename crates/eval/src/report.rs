@@ -19,7 +19,9 @@ use belt_playground::task::{Task, TaskFamily};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::evaluate::EvalRecord;
+use belt_core::SelectorKind;
+
+use crate::evaluate::{EvalRecord, Method};
 use crate::planning::{EdgeCounts, TreeShape};
 use crate::{EvalError, Result};
 
@@ -277,20 +279,30 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         .collect();
     let mut bias = Vec::new();
     for (method, chains) in &by {
-        // The bias figure compares the paper's selection rules; a method with options that are
-        // not in the paper (`+progress`, `+aim<n>`, `+compose`, `+hold<h>`, ...) is not one,
-        // nor is the oracle distance (`:oracle<d>`).
-        let paper = |r: &&str| !r.contains('+') && !r.contains(":oracle");
-        let Some(rest) = method.strip_prefix("belt-").filter(paper) else {
+        // The bias figure compares the paper's selection rules: BELT with none of the options
+        // that are not in the paper (`+progress`, `+aim<n>`, `+compose`, `+hold<h>`, ...) and
+        // a learned or no distance (not `:oracle<d>`). Record names spell their selector out,
+        // so the parse's default cutoff is never used.
+        let Ok(Method::Belt {
+            model,
+            selector,
+            progress_first: false,
+            goal_draws: 1,
+            aim_draws: 1,
+            compose: false,
+            shortcut: false,
+            replans: 0,
+            hold: 1,
+        }) = Method::parse(method, 64.0)
+        else {
             continue;
         };
-        let Some((model, sel)) = rest.split_once(':') else {
-            continue;
+        let (selector, d_cutoff) = match selector {
+            SelectorKind::Tdc { d_cutoff } => ("tdc".to_string(), Some(d_cutoff)),
+            SelectorKind::L2 | SelectorKind::Uniform => (selector.name().to_string(), None),
+            SelectorKind::Oracle { .. } => continue,
         };
-        let (selector, d_cutoff) = match sel.strip_prefix("tdc") {
-            Some(d) => ("tdc".to_string(), d.parse().ok()),
-            None => (sel.to_string(), None),
-        };
+        let model = model.name();
         let recs: Vec<&EvalRecord> = chains.values().copied().collect();
         let solved: Vec<&&EvalRecord> = recs
             .iter()
