@@ -138,6 +138,35 @@ pub struct ProgressRow {
     pub advance_if_unasked: Option<Vec<Option<f64>>>,
 }
 
+/// Where one planner's chains stop: per task, of the chains whose best path reached it (every
+/// task before it done), how many got past it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskStops {
+    /// Method name.
+    pub method: String,
+    /// Entry `p`: of the chains whose best path reached position `p` (0-based), the fraction
+    /// that completed the task there (`None` where none reached it).
+    pub by_position: Vec<Option<f64>>,
+    /// One entry per task that some chain reached, in [`Task::ALL`] order.
+    pub tasks: Vec<TaskStop>,
+}
+
+/// One task's entry of [`TaskStops`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskStop {
+    /// The task.
+    pub task: String,
+    /// Chains whose best path reached the task (it was the next one).
+    pub reached: usize,
+    /// Of those, the chains whose best path completed it.
+    pub passed: usize,
+    /// How many would have completed it had it passed at the planner's rate for the
+    /// positions it was reached at ([`TaskStops::by_position`]). `passed / expected` compares
+    /// the task with the planner's other tasks at the same depth: the later a task stands in
+    /// a chain, the smaller the tree that reaches it.
+    pub expected: f64,
+}
+
 /// Everything `belt report` writes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -154,6 +183,10 @@ pub struct Report {
     /// How far each planner got (absent in reports written before the field existed).
     #[serde(default)]
     pub progress: Vec<ProgressRow>,
+    /// Where each planner's chains stop, per task (absent in reports written before the field
+    /// existed).
+    #[serde(default)]
+    pub stops: Vec<TaskStops>,
 }
 
 fn mean(xs: impl Iterator<Item = f64>) -> Option<f64> {
@@ -208,6 +241,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
     let length = lengths.first().copied().unwrap_or(4);
     let mut table1 = Vec::new();
     let mut progress = Vec::new();
+    let mut stops = Vec::new();
     for (method, chains) in &by {
         let all: Vec<&EvalRecord> = chains.values().copied().collect();
         let app: Vec<&EvalRecord> = all.iter().copied().filter(|r| r.applicable).collect();
@@ -231,6 +265,9 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         });
         if let Some(row) = progress_row(method, &app, length) {
             progress.push(row);
+        }
+        if let Some(row) = task_stops(method, &app, length) {
+            stops.push(row);
         }
     }
     let pick = |prefix: &str| -> Option<String> {
@@ -335,6 +372,62 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         table2,
         bias,
         progress,
+        stops,
+    })
+}
+
+/// A task name's place in [`Task::ALL`] (the paper's order); other names after every task.
+fn task_order(name: &str) -> usize {
+    name.parse::<Task>()
+        .ok()
+        .and_then(|t| Task::ALL.iter().position(|&a| a == t))
+        .unwrap_or(usize::MAX)
+}
+
+/// A planner's [`TaskStops`] over its applicable records with a best path (`None` for a
+/// method that records none).
+fn task_stops(method: &str, recs: &[&EvalRecord], length: usize) -> Option<TaskStops> {
+    // (tasks of the chain, tasks its best path completed).
+    let chains: Vec<(Vec<&str>, usize)> = recs
+        .iter()
+        .filter_map(|r| Some((r.chain.split(',').collect(), r.tasks_done?)))
+        .collect();
+    if chains.is_empty() {
+        return None;
+    }
+    let mut reached = vec![0usize; length];
+    let mut passed = vec![0usize; length];
+    for (tasks, done) in &chains {
+        for p in 0..tasks.len().min(length).min(done + 1) {
+            reached[p] += 1;
+            passed[p] += usize::from(p < *done);
+        }
+    }
+    let by_position: Vec<Option<f64>> = reached
+        .iter()
+        .zip(&passed)
+        .map(|(&r, &p)| (r > 0).then(|| p as f64 / r as f64))
+        .collect();
+    let mut per_task: BTreeMap<(usize, &str), TaskStop> = BTreeMap::new();
+    for (tasks, done) in &chains {
+        for (p, &name) in tasks.iter().enumerate().take(length.min(done + 1)) {
+            let e = per_task
+                .entry((task_order(name), name))
+                .or_insert_with(|| TaskStop {
+                    task: name.to_string(),
+                    reached: 0,
+                    passed: 0,
+                    expected: 0.0,
+                });
+            e.reached += 1;
+            e.passed += usize::from(p < *done);
+            e.expected += by_position[p].unwrap_or(0.0);
+        }
+    }
+    Some(TaskStops {
+        method: method.to_string(),
+        by_position,
+        tasks: per_task.into_values().collect(),
     })
 }
 
@@ -560,6 +653,50 @@ impl Report {
                         rates(&r.advance_if_unasked),
                     );
                 }
+            }
+        }
+        if !self.stops.is_empty() {
+            let _ = writeln!(
+                s,
+                "\n## Where the chains stop\n\nPer task, of the chains whose best path reached it (every task before it done): the share that completed it, of how many, and that share over the planner's share at the same positions (below 1: the task stops the planner's chains more often than its other tasks at that depth). First row: the share completed at each position 1 / ... / {len}.\n",
+                len = self.length
+            );
+            let heads: Vec<&str> = self.stops.iter().map(|t| t.method.as_str()).collect();
+            let _ = writeln!(s, "| task | {} |", heads.join(" | "));
+            let _ = writeln!(s, "|---|{}", "---|".repeat(heads.len()));
+            let positions: Vec<String> = self
+                .stops
+                .iter()
+                .map(|t| shares(t.by_position.iter().copied()))
+                .collect();
+            let _ = writeln!(s, "| by position | {} |", positions.join(" | "));
+            let mut names: Vec<&str> = Vec::new();
+            for t in self.stops.iter().flat_map(|t| &t.tasks) {
+                if !names.contains(&t.task.as_str()) {
+                    names.push(&t.task);
+                }
+            }
+            // The paper's task order across methods that reached different tasks.
+            names.sort_by_key(|n| task_order(n));
+            for name in names {
+                let cells: Vec<String> = self
+                    .stops
+                    .iter()
+                    .map(|t| match t.tasks.iter().find(|e| e.task == name) {
+                        Some(e) if e.reached > 0 => format!(
+                            "{} of {}, {}",
+                            pct(e.passed as f64 / e.reached as f64),
+                            e.reached,
+                            if e.expected > 0.0 {
+                                format!("{:.2}x", e.passed as f64 / e.expected)
+                            } else {
+                                "--".into()
+                            }
+                        ),
+                        _ => "--".into(),
+                    })
+                    .collect();
+                let _ = writeln!(s, "| {} | {} |", name, cells.join(" | "));
             }
         }
         let _ = writeln!(s, "\n## Bias of the search\n");
@@ -823,6 +960,43 @@ mod tests {
             rep.markdown()
                 .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
         );
+    }
+
+    #[test]
+    fn task_stops_count_reached_and_passed_tasks_against_their_positions() {
+        let with = |chain: usize, tasks: &str, done: usize| EvalRecord {
+            chain: tasks.into(),
+            tasks_done: Some(done),
+            ..rec("belt-task", chain, Some(done == 2), 0)
+        };
+        let recs = vec![
+            with(0, "open_drawer,push_red", 2),
+            with(1, "open_drawer,push_red", 1),
+            with(2, "push_red,open_drawer", 0),
+            with(3, "push_red,open_drawer", 1),
+            // No best path: no row for this method.
+            rec("chain-lmp", 0, None, 1),
+        ];
+        let rep = report(&recs).unwrap();
+        assert_eq!(rep.stops.len(), 1);
+        let stops = &rep.stops[0];
+        assert_eq!(stops.method, "belt-task");
+        // Position 0: 3 of 4 chains passed; position 1: 1 of the 3 that reached it.
+        assert_eq!(stops.by_position, vec![Some(0.75), Some(1.0 / 3.0)]);
+        // The paper's task order, whatever the records' order.
+        let names: Vec<&str> = stops.tasks.iter().map(|t| t.task.as_str()).collect();
+        assert_eq!(names, ["open_drawer", "push_red"]);
+        let open = &stops.tasks[0];
+        assert_eq!((open.reached, open.passed), (3, 2));
+        assert!((open.expected - (0.75 + 0.75 + 1.0 / 3.0)).abs() < 1e-12);
+        let push = &stops.tasks[1];
+        assert_eq!((push.reached, push.passed), (4, 2));
+        assert!((push.expected - (2.0 / 3.0 + 1.5)).abs() < 1e-12);
+        let md = rep.markdown();
+        assert!(md.contains("| task | belt-task |"), "{md}");
+        assert!(md.contains("| by position | 75.0% / 33.3% |"), "{md}");
+        assert!(md.contains("| open_drawer | 67% of 3, 1.09x |"), "{md}");
+        assert!(md.contains("| push_red | 50% of 4, 0.92x |"), "{md}");
     }
 
     #[test]
