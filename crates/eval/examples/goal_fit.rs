@@ -1,8 +1,10 @@
 //! What each selection rule needs of the goal bank, measured on scripted chains.
 //!
-//! For each chain, the scripted skills run the chain from its start, and the states after 0, 1,
-//! 2 and 3 of its tasks stand for the tree's nodes at those levels. For each level and bank
-//! goal it asks:
+//! For each chain, the scripted skills run the chain from its start, and the start and the
+//! subtask goals the Chain-LMP oracle is given (each subtask's end; for a button press, the
+//! last state with its light on) stand for the tree's nodes after 0, 1, 2 and 3 tasks. The
+//! next task's detector is started afresh at each of them. For each level and bank goal it
+//! asks:
 //! - does the goal ask for the chain's next task (the task's detector, started at the state,
 //!   fires on the goal)? Uniform selection needs only that;
 //! - does it also lie within one task of the state (`TaskOracle`)? The paper's rule with an
@@ -11,7 +13,8 @@
 //!   takes it under the paper's rule.
 //!
 //! `cargo run --release -p belt-eval --example goal_fit -- [--chains N] [--seed S] [--goals PATH]`
-//! (defaults: 100 chains drawn as `belt eval --seed 1` draws them, `models/goals.json`).
+//! (defaults: the 100 chains, starts and scripted runs of `belt eval --seed 1`'s Chain-LMP
+//! oracle, `models/goals.json`).
 //! A diagnostic: docs/results.md, 2026-12-22.
 
 use std::error::Error;
@@ -19,7 +22,7 @@ use std::path::PathBuf;
 
 use belt_core::SuccessDetector;
 use belt_eval::baselines::scripted_goals;
-use belt_eval::evaluate::select_chains;
+use belt_eval::evaluate::{chain_seed, select_chains};
 use belt_eval::oracle::TaskOracle;
 use belt_eval::planning::{ChainProblem, GoalBank};
 use belt_playground::Observation;
@@ -28,6 +31,7 @@ use belt_playground::detect::ChainDetector;
 use belt_playground::layout::OBS_DIM;
 
 const LENGTH: usize = 4;
+const USAGE: &str = "usage: goal_fit [--chains N] [--seed S] [--goals PATH]";
 
 struct Args {
     chains: usize,
@@ -35,7 +39,7 @@ struct Args {
     goals: PathBuf,
 }
 
-fn parse_args() -> Result<Args, String> {
+fn parse_args() -> Result<Option<Args>, String> {
     let mut args = Args {
         chains: 100,
         seed: 1,
@@ -43,6 +47,9 @@ fn parse_args() -> Result<Args, String> {
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
+        if flag == "--help" || flag == "-h" {
+            return Ok(None);
+        }
         let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
         match flag.as_str() {
             "--chains" => {
@@ -57,13 +64,11 @@ fn parse_args() -> Result<Args, String> {
             }
             "--goals" => args.goals = PathBuf::from(value),
             other => {
-                return Err(format!(
-                    "unknown argument {other}; accepted: --chains N, --seed S, --goals PATH"
-                ));
+                return Err(format!("unknown argument {other}; {USAGE}"));
             }
         }
     }
-    Ok(args)
+    Ok(Some(args))
 }
 
 fn observation(v: &[f32]) -> Result<Observation, String> {
@@ -100,7 +105,10 @@ fn main() {
 }
 
 fn run() -> Result<(), Box<dyn Error>> {
-    let args = parse_args()?;
+    let Some(args) = parse_args()? else {
+        println!("{USAGE}");
+        return Ok(());
+    };
     let bank = GoalBank::load(&args.goals)?;
     let goals = bank
         .goals
@@ -116,13 +124,15 @@ fn run() -> Result<(), Box<dyn Error>> {
     let mut levels: Vec<Level> = (0..LENGTH).map(|_| Level::default()).collect();
     let mut skipped = 0;
     for (index, tasks) in select_chains(LENGTH, Some(args.chains), args.seed) {
-        let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
-        let problem = ChainProblem::new(tasks.clone(), seed)?;
-        let Some(scripted) = scripted_goals(&problem, seed, 5)? else {
+        let seed = chain_seed(args.seed, index);
+        let context = |e: belt_eval::EvalError| format!("chain {index} ({tasks:?}): {e}");
+        let problem = ChainProblem::new(tasks.clone(), seed).map_err(context)?;
+        // As the Chain-LMP oracle: up to 5 scripted runs until one passes the chain detector.
+        let Some(scripted) = scripted_goals(&problem, seed, 5).map_err(context)? else {
             skipped += 1;
             continue;
         };
-        let root = problem.reset(&mut env)?;
+        let root = problem.reset(&mut env).map_err(context)?;
         let mut states = vec![Observation(root.obs)];
         for g in &scripted.goals {
             states.push(observation(g)?);

@@ -358,7 +358,8 @@ pub fn select_chains(length: usize, count: Option<usize>, seed: u64) -> Vec<(usi
     idx.into_iter().map(|i| (i, all[i].tasks.clone())).collect()
 }
 
-fn chain_seed(seed: u64, chain_index: usize) -> u64 {
+/// The seed of one chain's problem, plan and executions in an evaluation run with `seed`.
+pub fn chain_seed(seed: u64, chain_index: usize) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add(chain_index as u64)
 }

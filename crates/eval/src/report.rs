@@ -964,39 +964,59 @@ mod tests {
 
     #[test]
     fn task_stops_count_reached_and_passed_tasks_against_their_positions() {
-        let with = |chain: usize, tasks: &str, done: usize| EvalRecord {
+        let with = |method: &str, chain: usize, tasks: &str, done: usize| EvalRecord {
             chain: tasks.into(),
             tasks_done: Some(done),
-            ..rec("belt-task", chain, Some(done == 2), 0)
+            ..rec(method, chain, Some(done >= 2), 0)
         };
+        // close_drawer is seen first and sorts first by name; grasp_lift comes first in
+        // Task::ALL, the order the table keeps.
         let recs = vec![
-            with(0, "open_drawer,push_red", 2),
-            with(1, "open_drawer,push_red", 1),
-            with(2, "push_red,open_drawer", 0),
-            with(3, "push_red,open_drawer", 1),
-            // No best path: no row for this method.
+            with("belt-task", 0, "close_drawer,grasp_lift", 2),
+            with("belt-task", 1, "close_drawer,grasp_lift", 1),
+            with("belt-task", 2, "grasp_lift,close_drawer", 0),
+            with("belt-task", 3, "grasp_lift,close_drawer", 1),
+            // A name that is no task sorts last; a best path longer than the records' length
+            // counts as the whole chain done.
+            with("belt-task:uniform", 0, "my_task,close_drawer", 1),
+            with("belt-task:uniform", 1, "close_drawer,grasp_lift", 3),
+            // No best path: no column for this method.
             rec("chain-lmp", 0, None, 1),
         ];
         let rep = report(&recs).unwrap();
-        assert_eq!(rep.stops.len(), 1);
+        let methods: Vec<&str> = rep.stops.iter().map(|t| t.method.as_str()).collect();
+        assert_eq!(methods, ["belt-task", "belt-task:uniform"]);
         let stops = &rep.stops[0];
-        assert_eq!(stops.method, "belt-task");
         // Position 0: 3 of 4 chains passed; position 1: 1 of the 3 that reached it.
         assert_eq!(stops.by_position, vec![Some(0.75), Some(1.0 / 3.0)]);
-        // The paper's task order, whatever the records' order.
         let names: Vec<&str> = stops.tasks.iter().map(|t| t.task.as_str()).collect();
-        assert_eq!(names, ["open_drawer", "push_red"]);
-        let open = &stops.tasks[0];
-        assert_eq!((open.reached, open.passed), (3, 2));
-        assert!((open.expected - (0.75 + 0.75 + 1.0 / 3.0)).abs() < 1e-12);
-        let push = &stops.tasks[1];
-        assert_eq!((push.reached, push.passed), (4, 2));
-        assert!((push.expected - (2.0 / 3.0 + 1.5)).abs() < 1e-12);
+        assert_eq!(names, ["grasp_lift", "close_drawer"]);
+        let lift = &stops.tasks[0];
+        assert_eq!((lift.reached, lift.passed), (4, 2));
+        assert!((lift.expected - (2.0 / 3.0 + 1.5)).abs() < 1e-12);
+        let close = &stops.tasks[1];
+        assert_eq!((close.reached, close.passed), (3, 2));
+        assert!((close.expected - (0.75 + 0.75 + 1.0 / 3.0)).abs() < 1e-12);
+        let uniform = &rep.stops[1];
+        assert_eq!(uniform.by_position, vec![Some(1.0), Some(0.5)]);
+        let names: Vec<&str> = uniform.tasks.iter().map(|t| t.task.as_str()).collect();
+        assert_eq!(names, ["grasp_lift", "close_drawer", "my_task"]);
         let md = rep.markdown();
-        assert!(md.contains("| task | belt-task |"), "{md}");
-        assert!(md.contains("| by position | 75.0% / 33.3% |"), "{md}");
-        assert!(md.contains("| open_drawer | 67% of 3, 1.09x |"), "{md}");
-        assert!(md.contains("| push_red | 50% of 4, 0.92x |"), "{md}");
+        let rows = [
+            "| task | belt-task | belt-task:uniform |",
+            "| by position | 75.0% / 33.3% | 100.0% / 50.0% |",
+            "| grasp_lift | 50% of 4, 0.92x | 100% of 1, 2.00x |",
+            "| close_drawer | 67% of 3, 1.09x | 50% of 2, 0.67x |",
+            "| my_task | -- | 100% of 1, 1.00x |",
+        ];
+        let at: Vec<usize> = rows
+            .iter()
+            .map(|r| md.find(r).unwrap_or_else(|| panic!("{r} not in\n{md}")))
+            .collect();
+        assert!(
+            at.windows(2).all(|w| w[0] < w[1]),
+            "rows out of order:\n{md}"
+        );
     }
 
     #[test]
