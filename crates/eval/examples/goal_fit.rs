@@ -24,7 +24,7 @@ use belt_core::SuccessDetector;
 use belt_eval::baselines::scripted_goals;
 use belt_eval::evaluate::{chain_seed, select_chains};
 use belt_eval::oracle::TaskOracle;
-use belt_eval::planning::{ChainProblem, GoalBank};
+use belt_eval::planning::{ChainProblem, GoalBank, PgState};
 use belt_playground::Observation;
 use belt_playground::Playground;
 use belt_playground::detect::ChainDetector;
@@ -71,18 +71,9 @@ fn parse_args() -> Result<Option<Args>, String> {
     Ok(Some(args))
 }
 
-fn observation(v: &[f32]) -> Result<Observation, String> {
-    if v.len() != OBS_DIM {
-        return Err(format!(
-            "an observation of {} values; expected {OBS_DIM}",
-            v.len()
-        ));
-    }
-    let mut a = [0f64; OBS_DIM];
-    for (d, &x) in a.iter_mut().zip(v) {
-        *d = f64::from(x);
-    }
-    Ok(Observation(a))
+/// A bank goal or scripted state, checked as a planner state is.
+fn observation(v: &[f32]) -> Result<Observation, belt_eval::EvalError> {
+    Ok(Observation(PgState::from_f32(v)?.obs))
 }
 
 /// Per level, summed over chains: shares of the bank that ask, ask within one task, and ask
@@ -135,20 +126,17 @@ fn run() -> Result<(), Box<dyn Error>> {
         let root = problem.reset(&mut env).map_err(context)?;
         let mut states = vec![Observation(root.obs)];
         for g in &scripted.goals {
-            states.push(observation(g)?);
+            states.push(observation(g).map_err(context)?);
         }
         for (k, level) in levels.iter_mut().enumerate() {
             let node = &states[k];
             let detector = ChainDetector::new(vec![tasks[k]]);
-            let start = SuccessDetector::<Vec<f64>>::start(&detector, &node.0.to_vec());
+            let start = SuccessDetector::<[f64; OBS_DIM]>::start(&detector, &node.0);
             let (mut ask, mut near, mut earlier) = (0usize, 0usize, 0usize);
             for g in &goals {
                 let d = oracle.tasks_between(node, g);
                 level.distance[d.map_or(5, |d| d.min(4))] += 1;
-                let asked = detector
-                    .advance(&start, &node.0.to_vec(), &[g.0.to_vec()])
-                    .next
-                    > 0;
+                let asked = detector.advance(&start, &node.0, &[g.0]).next > 0;
                 if !asked {
                     continue;
                 }

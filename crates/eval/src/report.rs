@@ -683,7 +683,7 @@ impl Report {
                     .stops
                     .iter()
                     .map(|t| match t.tasks.iter().find(|e| e.task == name) {
-                        Some(e) if e.reached > 0 => format!(
+                        Some(e) => format!(
                             "{} of {}, {}",
                             pct(e.passed as f64 / e.reached as f64),
                             e.reached,
