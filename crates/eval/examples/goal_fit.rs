@@ -21,59 +21,28 @@ use std::error::Error;
 use std::path::PathBuf;
 
 use belt_core::SuccessDetector;
-use belt_eval::baselines::scripted_goals;
-use belt_eval::evaluate::{chain_seed, select_chains};
 use belt_eval::oracle::TaskOracle;
-use belt_eval::planning::{ChainProblem, GoalBank, PgState};
 use belt_playground::Observation;
 use belt_playground::Playground;
 use belt_playground::detect::ChainDetector;
 use belt_playground::layout::OBS_DIM;
+use clap::Parser;
+
+mod common;
 
 const LENGTH: usize = 4;
-const USAGE: &str = "usage: goal_fit [--chains N] [--seed S] [--goals PATH]";
-
+/// What each selection rule needs of the goal bank, on `belt eval`'s scripted chains.
+#[derive(Parser)]
 struct Args {
+    /// Chains of `belt eval --seed S` (Chain-4).
+    #[arg(long, default_value_t = 100)]
     chains: usize,
+    /// `belt eval`'s seed, which picks the chains and their starts.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The goal bank.
+    #[arg(long, default_value = "models/goals.json")]
     goals: PathBuf,
-}
-
-fn parse_args() -> Result<Option<Args>, String> {
-    let mut args = Args {
-        chains: 100,
-        seed: 1,
-        goals: PathBuf::from("models/goals.json"),
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(flag) = it.next() {
-        if flag == "--help" || flag == "-h" {
-            return Ok(None);
-        }
-        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
-        match flag.as_str() {
-            "--chains" => {
-                args.chains = value
-                    .parse()
-                    .map_err(|_| format!("--chains {value}: expected a count of chains"))?
-            }
-            "--seed" => {
-                args.seed = value
-                    .parse()
-                    .map_err(|_| format!("--seed {value}: expected an unsigned integer"))?
-            }
-            "--goals" => args.goals = PathBuf::from(value),
-            other => {
-                return Err(format!("unknown argument {other}; {USAGE}"));
-            }
-        }
-    }
-    Ok(Some(args))
-}
-
-/// A bank goal or scripted state, checked as a planner state is.
-fn observation(v: &[f32]) -> Result<Observation, belt_eval::EvalError> {
-    Ok(Observation(PgState::from_f32(v)?.obs))
 }
 
 /// Per level, summed over chains: shares of the bank that ask, ask within one task, and ask
@@ -89,45 +58,27 @@ struct Level {
 }
 
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
-    }
+    common::exit_on_error(run);
 }
 
 fn run() -> Result<(), Box<dyn Error>> {
-    let Some(args) = parse_args()? else {
-        println!("{USAGE}");
-        return Ok(());
-    };
-    let bank = GoalBank::load(&args.goals)?;
-    let goals = bank
-        .goals
+    let args = Args::parse();
+    let goals: Vec<Observation> = common::load_goals(&args.goals)?
         .iter()
-        .map(|g| observation(g))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("{}: {e}", args.goals.display()))?;
-    if goals.is_empty() {
-        return Err(format!("{}: no goals", args.goals.display()).into());
-    }
+        .map(|g| Observation(g.obs))
+        .collect();
     let oracle = TaskOracle::new();
     let mut env = Playground::new()?;
     let mut levels: Vec<Level> = (0..LENGTH).map(|_| Level::default()).collect();
-    let mut skipped = 0;
-    for (index, tasks) in select_chains(LENGTH, Some(args.chains), args.seed) {
-        let seed = chain_seed(args.seed, index);
-        let context = |e: belt_eval::EvalError| format!("chain {index} ({tasks:?}): {e}");
-        let problem = ChainProblem::new(tasks.clone(), seed).map_err(context)?;
-        // As the Chain-LMP oracle: up to 5 scripted runs until one passes the chain detector.
-        let Some(scripted) = scripted_goals(&problem, seed, 5).map_err(context)? else {
-            skipped += 1;
-            continue;
-        };
-        let root = problem.reset(&mut env).map_err(context)?;
+    let (chains, skipped) = common::scripted_chains(LENGTH, args.chains, args.seed)?;
+    for chain in &chains {
+        let tasks = &chain.tasks;
+        let root = chain
+            .problem
+            .reset(&mut env)
+            .map_err(|e| format!("chain {tasks:?}: {e}"))?;
         let mut states = vec![Observation(root.obs)];
-        for g in &scripted.goals {
-            states.push(observation(g).map_err(context)?);
-        }
+        states.extend(chain.goals.iter().map(|g| Observation(g.obs)));
         for (k, level) in levels.iter_mut().enumerate() {
             let node = &states[k];
             let detector = ChainDetector::new(vec![tasks[k]]);
