@@ -3,26 +3,25 @@
 //!
 //! For each chain, the nodes after 0 / 1 / 2 / 3 tasks are those of `goal_fit`: the start,
 //! then the Chain-LMP oracle's scripted subgoals, each re-simulated from its observation
-//! (`rollouts::pose_from_observation`, as D_π's starts are). At each node, up to `--edges`
-//! bank goals that ask for the next task (its detector, started at the node, fires on the
-//! goal) are drawn, and each is given to the policy for one edge of `T ∈ {32, 64, 96}` steps
-//! from the node's saved state, twice:
+//! (`rollouts::pose_from_observation`, as D_π's starts are; a node that cannot be is left
+//! out and counted). At each node, up to `--edges` bank goals that ask for the next task (its
+//! detector, started at the node, fires on the goal) are drawn, and each is given to the
+//! policy for one edge of T steps (drawn from `--horizons`, default 32, 64, 96) from the
+//! node's saved state, twice:
 //! - the goal as drawn (the paper's edge);
 //! - the goal reduced to the next task's object (`PgTask::with_object`: the node's scene with
 //!   the goal's gripper and that object), the subtask goal a composed edge would give.
 //!
 //! An edge does the task when the task's detector, started at the node, fires on the edge's
-//! states; another column counts the drawn edges that did some other task instead (any
-//! task's detector fired, this one's not). Beside the MuJoCo columns, the task model's prediction for the edge as drawn
-//! (its end state, fed to the same detector, as BELT-task judges an edge). The rows split the
-//! edges by the node's tasks done, by the goal's distance from the node in tasks
-//! (`TaskOracle::tasks_between`) and by `T`.
+//! states. Another column counts the drawn edges that did some other task instead (some
+//! task's detector fired, this one's not). The last column is the task model's prediction
+//! for the drawn edge: its end state, fed to the same detector, as BELT-task judges an edge.
+//! The rows split the edges by the node's tasks done, by the goal's distance from the node
+//! in tasks (`TaskOracle::tasks_between`), by T and by task.
 //!
-//! `cargo run --release -p belt-eval --example edge_fit -- [--chains N] [--seed S]
-//! [--edges M] [--horizons 32,64,96] [--goals PATH] [--policy DIR] [--task-model DIR]`
-//! (defaults: 100 chains of `belt eval --seed 1`, 20 edges per node, `models/goals.json`,
-//! `models/policy-gcbc`, `models/task-model`). A diagnostic: docs/results.md, 2026-12-22
-//! (second session).
+//! `cargo run --release -p belt-eval --example edge_fit -- --help` lists the flags; the
+//! defaults are the 100 Chain-4 chains of `belt eval --seed 1` and the shipped models. A
+//! diagnostic: docs/results.md, 2026-12-22 (second session).
 
 use std::error::Error;
 use std::path::PathBuf;
@@ -152,6 +151,7 @@ fn run() -> Result<(), Box<dyn Error>> {
     let mut by_horizon = vec![Tally::default(); args.horizons.len()];
     let mut by_task = [Tally::default(); Task::ALL.len()];
     let (chains, skipped) = common::scripted_chains(length, args.chains, args.seed)?;
+    let mut unsimulated = 0;
     for chain in &chains {
         let tasks = &chain.tasks;
         for (k, level) in by_level.iter_mut().enumerate() {
@@ -161,15 +161,15 @@ fn run() -> Result<(), Box<dyn Error>> {
                     .reset(&mut env)
                     .map_err(|e| format!("chain {tasks:?}: {e}"))?
             } else {
-                let Some(pose) = pose_from_observation(&chain.goals[k - 1].obs32) else {
-                    continue;
-                };
-                let Ok(o) = env.reset_to_pose(&pose) else {
+                let pose = pose_from_observation(&chain.goals[k - 1].obs32);
+                let Some(o) = pose.and_then(|p| env.reset_to_pose(&p).ok()) else {
+                    unsimulated += 1;
                     continue;
                 };
                 PgState::from_observation(&o, Some(Arc::new(env.save())))
             };
             let Some(sim) = node.sim.clone() else {
+                unsimulated += 1;
                 continue;
             };
             let detector = ChainDetector::new(vec![tasks[k]]);
@@ -223,8 +223,8 @@ fn run() -> Result<(), Box<dyn Error>> {
         }
     }
     println!(
-        "{} Chain-{} chains (seed {}; {skipped} without a scripted execution left out), \
-         up to {} asked goals per node from {} ({} goals), T in {:?}, policy {}, task model {}",
+        "{} Chain-{} chains (seed {}; {skipped} without a scripted execution left out, \
+         {unsimulated} nodes not re-simulated), up to {} asked goals per node from {} ({} goals), T in {:?}, policy {}, task model {}",
         chains.len(),
         args.length,
         args.seed,
@@ -243,14 +243,16 @@ fn run() -> Result<(), Box<dyn Error>> {
     for (k, t) in by_level.iter().enumerate() {
         println!("{}", t.row(&format!("from nodes with {k} tasks done")));
     }
-    let names = ["0", "1", "2", "3", "4+", "out of reach"];
-    for (name, t) in names.iter().zip(&by_distance) {
-        let label = if *name == "out of reach" {
-            "goal out of reach".to_string()
-        } else {
-            format!("goal {name} tasks away")
-        };
-        println!("{}", t.row(&label));
+    let distances = [
+        "goal 0 tasks away",
+        "goal 1 tasks away",
+        "goal 2 tasks away",
+        "goal 3 tasks away",
+        "goal 4+ tasks away",
+        "goal out of reach",
+    ];
+    for (label, t) in distances.iter().zip(&by_distance) {
+        println!("{}", t.row(label));
     }
     for (h, t) in args.horizons.iter().zip(&by_horizon) {
         println!("{}", t.row(&format!("T = {h}")));
