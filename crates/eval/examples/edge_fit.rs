@@ -84,13 +84,32 @@ fn object_of(task: Task) -> usize {
         Task::PushRed => 2,
         Task::PushGreen => 3,
         Task::PushBlue => 4,
-        _ => 5,
+        Task::GraspLift
+        | Task::GraspUpright
+        | Task::GraspFlat
+        | Task::SweepObject
+        | Task::KnockObject
+        | Task::RotateLeft
+        | Task::RotateRight
+        | Task::SweepLeft
+        | Task::SweepRight
+        | Task::PutInShelf
+        | Task::PullOutOfShelf => 5,
     }
 }
 
-/// Edges and those that did the task: in MuJoCo as drawn, reduced to the task's object, and
-/// as the task model predicts the drawn edge; and the drawn edges in MuJoCo that did some
-/// other task but not this one.
+/// What one edge did: in MuJoCo as drawn, reduced to the task's object, and as the task model
+/// predicts the drawn edge; and whether the drawn edge in MuJoCo did some other task but not
+/// this one.
+#[derive(Default, Clone, Copy)]
+struct Outcome {
+    drawn: bool,
+    other: bool,
+    reduced: bool,
+    model: bool,
+}
+
+/// Edges, and how many of them did each [`Outcome`].
 #[derive(Default, Clone, Copy)]
 struct Tally {
     edges: usize,
@@ -101,12 +120,12 @@ struct Tally {
 }
 
 impl Tally {
-    fn add(&mut self, [drawn, other, reduced, model]: [bool; 4]) {
+    fn add(&mut self, o: Outcome) {
         self.edges += 1;
-        self.drawn += usize::from(drawn);
-        self.other += usize::from(other);
-        self.reduced += usize::from(reduced);
-        self.model += usize::from(model);
+        self.drawn += usize::from(o.drawn);
+        self.other += usize::from(o.other);
+        self.reduced += usize::from(o.reduced);
+        self.model += usize::from(o.model);
     }
 
     fn row(&self, label: &str) -> String {
@@ -151,7 +170,7 @@ fn run() -> Result<(), Box<dyn Error>> {
     let mut by_horizon = vec![Tally::default(); args.horizons.len()];
     let mut by_task = [Tally::default(); Task::ALL.len()];
     let (chains, skipped) = common::scripted_chains(length, args.chains, args.seed)?;
-    let mut unsimulated = 0;
+    let (mut unsimulated, mut unstable) = (0, 0);
     for chain in &chains {
         let tasks = &chain.tasks;
         for (k, level) in by_level.iter_mut().enumerate() {
@@ -159,7 +178,7 @@ fn run() -> Result<(), Box<dyn Error>> {
                 chain
                     .problem
                     .reset(&mut env)
-                    .map_err(|e| format!("chain {tasks:?}: {e}"))?
+                    .map_err(|e| format!("chain {} ({tasks:?}): {e}", chain.index))?
             } else {
                 let pose = pose_from_observation(&chain.goals[k - 1].obs32);
                 let Some(o) = pose.and_then(|p| env.reset_to_pose(&p).ok()) else {
@@ -197,22 +216,33 @@ fn run() -> Result<(), Box<dyn Error>> {
                     compose: None,
                 };
                 let reduced = task.with_object(&node.obs32, Some(object_of(tasks[k])));
-                let mut outcome = [false; 4];
-                for (n, t) in [(0, &task), (2, &reduced)] {
+                // An edge that turns the simulation unstable does nothing, as the simulator
+                // propagator makes it (the edge stays at its start); such edges are counted.
+                let mut run = |t: &PgTask| -> Result<Vec<[f64; OBS_DIM]>, Box<dyn Error>> {
                     env.restore(&sim)?;
                     let mut states = Vec::with_capacity(steps as usize);
-                    roll_policy(&mut env, &policy, &node.obs32, t, steps, &mut rng, |s| {
-                        states.push(s.0)
-                    })?;
-                    outcome[n] = done(&states);
-                    if n == 0 && !outcome[0] {
-                        outcome[1] = !fired(&node.obs, &states).is_empty();
+                    let stable =
+                        roll_policy(&mut env, &policy, &node.obs32, t, steps, &mut rng, |s| {
+                            states.push(s.0)
+                        })?;
+                    if !stable {
+                        unstable += 1;
+                        states.clear();
                     }
-                }
+                    Ok(states)
+                };
+                let drawn = run(&task)?;
+                let reduced = run(&reduced)?;
                 let z = policy.z_from_noise(&node.obs32, &task.goal, &task.noise)?;
                 model.predict(&node.obs32, &task.goal, &z, steps, &mut predicted)?;
                 let end = PgState::from_f32(&predicted)?;
-                outcome[3] = done(&[end.obs]);
+                let did = |states: &[[f64; OBS_DIM]]| !states.is_empty() && done(states);
+                let outcome = Outcome {
+                    drawn: did(&drawn),
+                    other: !did(&drawn) && !fired(&node.obs, &drawn).is_empty(),
+                    reduced: did(&reduced),
+                    model: done(&[end.obs]),
+                };
                 level.add(outcome);
                 by_distance[distance].add(outcome);
                 by_horizon[h].add(outcome);
@@ -224,7 +254,7 @@ fn run() -> Result<(), Box<dyn Error>> {
     }
     println!(
         "{} Chain-{} chains (seed {}; {skipped} without a scripted execution left out, \
-         {unsimulated} nodes not re-simulated), up to {} asked goals per node from {} ({} goals), T in {:?}, policy {}, task model {}",
+         {unsimulated} nodes not re-simulated, {unstable} unstable runs), up to {} asked goals per node from {} ({} goals), T in {:?}, policy {}, task model {}",
         chains.len(),
         args.length,
         args.seed,

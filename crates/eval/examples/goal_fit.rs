@@ -76,7 +76,7 @@ fn run() -> Result<(), Box<dyn Error>> {
         let root = chain
             .problem
             .reset(&mut env)
-            .map_err(|e| format!("chain {tasks:?}: {e}"))?;
+            .map_err(|e| format!("chain {} ({tasks:?}): {e}", chain.index))?;
         let mut states = vec![Observation(root.obs)];
         states.extend(chain.goals.iter().map(|g| Observation(g.obs)));
         for (k, level) in levels.iter_mut().enumerate() {

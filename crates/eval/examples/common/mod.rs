@@ -36,6 +36,8 @@ pub fn load_goals(path: &Path) -> Result<Vec<PgState>, String> {
 /// oracle is given (each subtask's end; for a button press, the last state with its light
 /// on).
 pub struct ScriptedChain {
+    /// The chain's index in `symbolic::chains(length)`.
+    pub index: usize,
     pub tasks: Vec<Task>,
     pub problem: ChainProblem,
     pub goals: Vec<PgState>,
@@ -66,6 +68,7 @@ pub fn scripted_chains(
             .collect::<Result<Vec<_>, _>>()
             .map_err(context)?;
         chains.push(ScriptedChain {
+            index,
             tasks,
             problem,
             goals,
