@@ -29,7 +29,7 @@ use std::sync::Arc;
 
 use belt_core::SuccessDetector;
 use belt_eval::oracle::TaskOracle;
-use belt_eval::planning::{PgState, PgTask, roll_policy};
+use belt_eval::planning::{PgState, PgTask, aims_at_next_task, roll_policy};
 use belt_eval::rollouts::pose_from_observation;
 use belt_learn::Policy;
 use belt_learn::dynamics::TaskModel;
@@ -196,7 +196,7 @@ fn run() -> Result<(), Box<dyn Error>> {
             let done =
                 |states: &[[f64; OBS_DIM]]| detector.advance(&start, &node.obs, states).next > 0;
             let mut asked: Vec<usize> = (0..goals.len())
-                .filter(|&i| done(&[goals[i].obs]))
+                .filter(|&i| aims_at_next_task(&detector, &start, &node.obs, &goals[i].obs32))
                 .collect();
             asked.shuffle(&mut rng);
             asked.truncate(args.edges);

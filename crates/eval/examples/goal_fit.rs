@@ -22,6 +22,7 @@ use std::path::PathBuf;
 
 use belt_core::SuccessDetector;
 use belt_eval::oracle::TaskOracle;
+use belt_eval::planning::aims_at_next_task;
 use belt_playground::Observation;
 use belt_playground::Playground;
 use belt_playground::detect::ChainDetector;
@@ -31,6 +32,7 @@ use clap::Parser;
 mod common;
 
 const LENGTH: usize = 4;
+
 /// What each selection rule needs of the goal bank, on `belt eval`'s scripted chains.
 #[derive(Parser)]
 struct Args {
@@ -63,10 +65,7 @@ fn main() {
 
 fn run() -> Result<(), Box<dyn Error>> {
     let args = Args::parse();
-    let goals: Vec<Observation> = common::load_goals(&args.goals)?
-        .iter()
-        .map(|g| Observation(g.obs))
-        .collect();
+    let goals = common::load_goals(&args.goals)?;
     let oracle = TaskOracle::new();
     let mut env = Playground::new()?;
     let mut levels: Vec<Level> = (0..LENGTH).map(|_| Level::default()).collect();
@@ -84,11 +83,11 @@ fn run() -> Result<(), Box<dyn Error>> {
             let detector = ChainDetector::new(vec![tasks[k]]);
             let start = SuccessDetector::<[f64; OBS_DIM]>::start(&detector, &node.0);
             let (mut ask, mut near, mut earlier) = (0usize, 0usize, 0usize);
-            for g in &goals {
+            for goal in &goals {
+                let g = &Observation(goal.obs);
                 let d = oracle.tasks_between(node, g);
                 level.distance[d.map_or(5, |d| d.min(4))] += 1;
-                let asked = detector.advance(&start, &node.0, &[g.0]).next > 0;
-                if !asked {
+                if !aims_at_next_task(&detector, &start, &node.0, &goal.obs32) {
                     continue;
                 }
                 ask += 1;
