@@ -13,7 +13,9 @@
 #   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
 #   BELT's 2,500 goal samples drawn from D_pi                  -> models/goals.json
 # Each training run resumes when the script is rerun after an interruption; a finished run is
-# left as it is, and a finished data folder is not recorded again. MINUTES=... changes the
+# left as it is, a finished data folder is not recorded again, and an interrupted
+# `belt corrections` or `belt rollouts` goes on from its finished batches (`belt play` is one
+# sequential generator and starts over). MINUTES=... changes the
 # amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size,
 # GCBC_STEPS=... the shipped GCBC's training length, NOISE_SCALE=... the shipped policies'
 # sampling noise scale,
@@ -39,8 +41,9 @@ fi
 data=out/play
 gcbc=out/train-gcbc-r0
 for r in $(seq 1 "$ROUNDS"); do
+  # A folder without play.json is an interrupted run: the same command resumes it from its
+  # partial/ batches (crates/eval/src/resume.rs), so it is not deleted.
   if [ ! -f "out/corrections-$r/play.json" ]; then
-    rm -rf "out/corrections-$r"
     "$BELT" corrections --policy "$gcbc/policy" --episodes "$CORRECTIONS" --seed "$r" --out "out/corrections-$r"
   fi
   data="$data,out/corrections-$r"
@@ -81,7 +84,6 @@ install_model out/train-gcbc-phase2 policy models/policy-gcbc
 # 0.719 / 0.724 for the first (docs/policy.md).
 lmp_round=$((ROUNDS + 1))
 if [ ! -f "out/corrections-$lmp_round/play.json" ]; then
-  rm -rf "out/corrections-$lmp_round"
   "$BELT" corrections --policy out/train-lmp/policy --episodes "$CORRECTIONS" --seed "$lmp_round" --out "out/corrections-$lmp_round"
 fi
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data,out/corrections-$lmp_round" --out "out/train-lmp-r$lmp_round" --seed 0

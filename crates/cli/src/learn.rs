@@ -14,7 +14,8 @@ use belt_playground::play::PlayConfig;
 use belt_playground::task::Task;
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `belt play`.
 #[derive(Debug, Args)]
@@ -557,6 +558,16 @@ pub struct RolloutsArgs {
     json: bool,
 }
 
+/// Tells the user, on stderr, that an interrupted data job was resumed.
+fn say_resumed(resumed: usize, count: usize, what: &str, out: &Path) {
+    if resumed > 0 {
+        eprintln!(
+            "resumed: {resumed} of {count} {what} read back from {}, the rest simulated",
+            out.join(belt_eval::resume::PARTIAL_DIR).display()
+        );
+    }
+}
+
 /// Run `belt rollouts`: collect D_π.
 pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
     let policy = Policy::load_for_layout(&args.policy, &layout_info())
@@ -580,10 +591,14 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
         args.count,
         &cfg,
         &args.out,
-        |done, _| bar.set_position(done as u64),
+        |done, _| {
+            bar.set_position(done as u64);
+            ControlFlow::Continue(())
+        },
     )
     .with_context(|| format!("collecting rollouts into {}", args.out.display()))?;
     bar.finish_and_clear();
+    say_resumed(report.resumed, args.count, "rollouts", &args.out);
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -635,10 +650,12 @@ pub fn corrections(args: &CorrectionsArgs) -> Result<()> {
         ..CorrectionConfig::default()
     };
     let (_, report) = record_corrections(&policy, args.episodes, &cfg, &args.out, |done, _| {
-        bar.set_position(done as u64)
+        bar.set_position(done as u64);
+        ControlFlow::Continue(())
     })
     .with_context(|| format!("recording corrective play into {}", args.out.display()))?;
     bar.finish_and_clear();
+    say_resumed(report.resumed, args.episodes, "episodes", &args.out);
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

@@ -22,6 +22,7 @@
 //! reset: the output does not depend on the thread count.
 
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use belt_learn::{Actor, PlaySidecar, PlayWriter, Policy};
@@ -35,6 +36,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::goal_reaching::roll;
 use crate::layout::play_meta;
+use crate::resume::BatchStore;
 use crate::{EvalError, Result};
 
 /// Settings of [`record_corrections`].
@@ -98,12 +100,19 @@ pub struct CorrectionReport {
     pub unstable_redraws: usize,
     /// Per task name.
     pub per_task: BTreeMap<String, CorrectionCounts>,
+    /// Episodes read back from an interrupted earlier run's finished batches, not simulated
+    /// again.
+    #[serde(default)]
+    pub resumed: usize,
 }
 
+/// One corrective episode as written: rows in `f32`, as the play data stores them (so a
+/// batch saved for resuming reads back to the same bytes).
+#[derive(serde::Serialize, serde::Deserialize)]
 struct Episode {
     task: Task,
-    states: Vec<[f64; belt_playground::layout::OBS_DIM]>,
-    actions: Vec<[f64; belt_playground::env::ACTION_DIM]>,
+    states: Vec<[f32; belt_playground::layout::OBS_DIM]>,
+    actions: Vec<[f32; belt_playground::env::ACTION_DIM]>,
     policy_steps: usize,
     succeeded: bool,
     policy_done: bool,
@@ -220,8 +229,8 @@ fn try_episode(
     let mut actions = Vec::with_capacity(out.steps + cfg.pause_steps + 1);
     let mut before = from;
     for (next, a) in out.states.iter().zip(&out.actions) {
-        states.push(before.0);
-        actions.push(a.to_array());
+        states.push(before.0.map(|v| v as f32));
+        actions.push(a.to_array().map(|v| v as f32));
         before = *next;
     }
     let grip = out.actions.last().map_or(0.0, |a| a.gripper);
@@ -231,16 +240,16 @@ fn try_episode(
         gripper: grip,
     };
     for _ in 0..cfg.pause_steps {
-        states.push(before.0);
-        actions.push(hold.to_array());
+        states.push(before.0.map(|v| v as f32));
+        actions.push(hold.to_array().map(|v| v as f32));
         before = match env.step(&hold) {
             Ok(o) => o,
             Err(e) => return unstable(e),
         };
     }
     // The last row: the episode's final state, still holding.
-    states.push(before.0);
-    actions.push(hold.to_array());
+    states.push(before.0.map(|v| v as f32));
+    actions.push(hold.to_array().map(|v| v as f32));
     Ok(Some(Episode {
         task,
         states,
@@ -254,13 +263,18 @@ fn try_episode(
 
 /// Records `count` corrective episodes of `policy` into `out_dir` as play data. Runs on
 /// rayon, one environment per worker task; deterministic per seed. `progress(done, count)` is
-/// called after every batch.
+/// called after every batch; returning [`ControlFlow::Break`] stops the recording with
+/// [`EvalError::Interrupted`].
+///
+/// Resumable ([`crate::resume`]): finished batches are kept in `out_dir/partial` until the
+/// folder is complete, and a rerun with the same arguments goes on from them, giving the same
+/// bytes as an uninterrupted run ([`CorrectionReport::resumed`] counts the episodes read back).
 pub fn record_corrections(
     policy: &Policy,
     count: usize,
     cfg: &CorrectionConfig,
     out_dir: &Path,
-    progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize) -> ControlFlow<()>,
 ) -> Result<(PlaySidecar, CorrectionReport)> {
     if count == 0 {
         return Err(EvalError::Parameter {
@@ -307,16 +321,25 @@ pub fn record_corrections(
         })),
         ..play_meta(cfg.seed)
     };
+    let job = serde_json::json!({
+        "kind": "belt corrections",
+        "version": env!("CARGO_PKG_VERSION"),
+        "settings": cfg,
+        "policy": policy.config().weights_hash,
+        "sampling": policy.config().sampling,
+    });
+    let store = BatchStore::open(out_dir, job, count, cfg.batch)?;
     let mut writer = PlayWriter::create(out_dir, meta)?;
-    let mut report = CorrectionReport::default();
-    crate::simulate_in_batches(
-        count,
-        cfg.batch,
+    let mut report = CorrectionReport {
+        resumed: store.saved(),
+        ..CorrectionReport::default()
+    };
+    store.run(
         |env, k| one_episode(env, policy, &starts, cfg, k),
         |ep| {
             writer.begin_episode();
             for (s, a) in ep.states.iter().zip(&ep.actions) {
-                writer.push_step_f64(s, a)?;
+                writer.push_step(s, a)?;
             }
             report.rows += ep.states.len() as u64;
             report.policy_steps += ep.policy_steps as u64;
@@ -334,5 +357,6 @@ pub fn record_corrections(
     )?;
     report.episodes = count;
     let sidecar = writer.finish()?;
+    store.finish()?;
     Ok((sidecar, report))
 }

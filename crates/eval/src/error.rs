@@ -57,6 +57,26 @@ pub enum EvalError {
         /// What is wrong.
         reason: String,
     },
+    /// A batched data job was stopped before it finished; its finished batches are kept.
+    #[error("stopped after {done} of {count}; run the same command again to resume from {dir}")]
+    Interrupted {
+        /// Items finished and saved.
+        done: usize,
+        /// Items asked for.
+        count: usize,
+        /// The folder the finished batches are kept in.
+        dir: std::path::PathBuf,
+    },
+    /// An output folder holds the finished batches of a data job with other settings.
+    #[error(
+        "{dir} holds the finished batches of a job with other settings ({differs}); run that job again to finish it, or remove {dir} to start afresh"
+    )]
+    PartialJob {
+        /// The partial folder.
+        dir: std::path::PathBuf,
+        /// What differs.
+        differs: String,
+    },
     /// Bad planner settings.
     #[error(transparent)]
     Config(#[from] belt_core::ConfigError),

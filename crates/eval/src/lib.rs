@@ -12,6 +12,7 @@
 //! - [`model_checks`]: held-out checks of the task and action models.
 //! - [`oracle`]: the oracle temporal distance from the task detectors (a diagnostic).
 //! - [`report`]: Table 1, Table 2 and the bias figure from evaluation records.
+//! - [`resume`]: resumable batched data jobs (D_π and corrective play).
 //! - [`rollouts`]: D_π, policy rollouts towards play goals ([`rollouts::collect_rollouts`]).
 //! - [`planning`]: BELT on the playground: node states, tasks, goal samples, the simulator
 //!   propagator, [`planning::plan_chain`] and [`planning::execute`].
@@ -28,6 +29,7 @@ pub mod oracle;
 pub mod planning;
 pub mod play;
 pub mod report;
+pub mod resume;
 pub mod rollouts;
 
 mod error;
@@ -36,7 +38,6 @@ pub use error::{EvalError, Result};
 use belt_learn::{Actor, Policy};
 use belt_playground::{Action, Observation, Playground, PlaygroundError};
 use rand::Rng;
-use rayon::prelude::*;
 
 /// The policy driving MuJoCo one control step at a time: every rollout of belt-eval (the
 /// benchmark, corrective play's prefix, D_π, BELT's simulator edges and executions) steps
@@ -85,38 +86,4 @@ impl PolicyStepper {
             Err(e) => Err(e.into()),
         }
     }
-}
-
-/// Simulates items `0..count` in batches of `batch` on rayon (one environment per worker
-/// task), hands each batch's results to `consume` in item order, and calls
-/// `progress(done, count)` after every batch. Item `k` must depend only on `k` (its own
-/// random stream and a full reset), so the output does not depend on the thread count.
-pub(crate) fn simulate_in_batches<T: Send>(
-    count: usize,
-    batch: usize,
-    item: impl Fn(&mut Playground, usize) -> Result<T> + Sync,
-    mut consume: impl FnMut(T) -> Result<()>,
-    mut progress: impl FnMut(usize, usize),
-) -> Result<()> {
-    let batch = batch.max(1);
-    let workers = rayon::current_num_threads().max(1);
-    let mut done = 0;
-    while done < count {
-        let n = batch.min(count - done);
-        let per = n.div_ceil(workers * 4).max(1);
-        let ids: Vec<usize> = (done..done + n).collect();
-        let parts: Vec<Vec<T>> = ids
-            .par_chunks(per)
-            .map(|ks| -> Result<Vec<T>> {
-                let mut env = Playground::new()?;
-                ks.iter().map(|&k| item(&mut env, k)).collect()
-            })
-            .collect::<Result<_>>()?;
-        for t in parts.into_iter().flatten() {
-            consume(t)?;
-        }
-        done += n;
-        progress(done, count);
-    }
-    Ok(())
 }

@@ -78,7 +78,7 @@ pub fn fresh_check_data(
         fresh.rollouts,
         fresh.seed,
         &rollouts,
-        |_, _| {},
+        |_, _| std::ops::ControlFlow::Continue(()),
     )?;
     Ok((play, rollouts))
 }

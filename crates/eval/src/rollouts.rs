@@ -23,6 +23,7 @@
 //! Rollout `k` uses `ChaCha8(seed)` stream `k + 1` and a full reset, so the output does not
 //! depend on the thread count or on which worker (one environment each) ran it.
 
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use belt_learn::{Actor, LearnError, PlayData, Policy, RolloutInfo, RolloutSidecar, RolloutWriter};
@@ -35,6 +36,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::PolicyStepper;
+use crate::resume::BatchStore;
 use crate::{EvalError, Result};
 
 /// Settings of [`collect_rollouts_with`].
@@ -85,6 +87,10 @@ pub struct RolloutReport {
     pub fresh_starts: usize,
     /// Rollouts redrawn because the simulation became unstable.
     pub unstable_redraws: usize,
+    /// Rollouts read back from an interrupted earlier run's finished batches, not simulated
+    /// again.
+    #[serde(default)]
+    pub resumed: usize,
 }
 
 /// A start pose approximating a playground observation (see the module docs); values are
@@ -181,6 +187,7 @@ fn to_f32(o: &[f64]) -> Vec<f32> {
     o.iter().map(|&v| v as f32).collect()
 }
 
+#[derive(serde::Serialize, serde::Deserialize)]
 struct Rollout {
     info: RolloutInfo,
     states: Vec<f32>,
@@ -309,7 +316,7 @@ pub fn collect_rollouts(
     count: usize,
     seed: u64,
     out_dir: &Path,
-    progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize) -> ControlFlow<()>,
 ) -> Result<RolloutReport> {
     let cfg = RolloutConfig {
         seed,
@@ -321,14 +328,19 @@ pub fn collect_rollouts(
 /// Collects `count` D_π rollouts of `policy` from the play data in `play_dir` into `out_dir`
 /// (a [`RolloutWriter`] folder: `play.parquet`/`play.json` readable as play data, plus
 /// `rollouts.parquet`/`rollouts.json`). Runs on rayon, one environment per worker task;
-/// deterministic per seed. `progress(done, count)` is called after every batch.
+/// deterministic per seed. `progress(done, count)` is called after every batch; returning
+/// [`ControlFlow::Break`] stops the collection with [`crate::EvalError::Interrupted`].
+///
+/// Resumable ([`crate::resume`]): finished batches are kept in `out_dir/partial` until the
+/// folder is complete, and a rerun with the same arguments goes on from them, giving the same
+/// bytes as an uninterrupted run ([`RolloutReport::resumed`] counts the rollouts read back).
 pub fn collect_rollouts_with(
     policy: &Policy,
     play_dir: &Path,
     count: usize,
     cfg: &RolloutConfig,
     out_dir: &Path,
-    progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize) -> ControlFlow<()>,
 ) -> Result<RolloutReport> {
     let bad = |name: &'static str, value: String, accepted: &'static str| {
         Err(EvalError::Parameter {
@@ -408,16 +420,24 @@ pub fn collect_rollouts_with(
         goal_ahead: Some([cfg.dt_min, cfg.dt_max]),
         data_hash: String::new(),
     };
+    let job = serde_json::json!({
+        "kind": "belt rollouts",
+        "version": env!("CARGO_PKG_VERSION"),
+        "settings": cfg,
+        "policy": policy.config().weights_hash,
+        "sampling": policy.config().sampling,
+        "play": play.sidecar.data_hash,
+    });
+    let store = BatchStore::open(out_dir, job, count, cfg.batch)?;
     let mut writer = RolloutWriter::create(out_dir, meta, info)?;
     let mut report = RolloutReport {
         rollouts: 0,
         rows: 0,
         fresh_starts: 0,
         unstable_redraws: 0,
+        resumed: store.saved(),
     };
-    crate::simulate_in_batches(
-        count,
-        cfg.batch,
+    store.run(
         |env, k| one_rollout(env, policy, &play, &starts, &cum, &resets, cfg, k),
         |r| {
             report.rows += u64::from(r.info.horizon) + 1;
@@ -429,6 +449,7 @@ pub fn collect_rollouts_with(
         progress,
     )?;
     writer.finish()?;
+    store.finish()?;
     report.rollouts = count;
     Ok(report)
 }

@@ -3,7 +3,8 @@
 
 use std::ops::ControlFlow;
 
-use belt_eval::corrective::{CorrectionConfig, record_corrections};
+use belt_eval::EvalError;
+use belt_eval::corrective::{CorrectionConfig, CorrectionReport, record_corrections};
 use belt_eval::play::record_play;
 use belt_learn::{Arch, PlayData, Policy, TrainConfig, train_on_data, train_policy};
 use belt_playground::play::PlayConfig;
@@ -57,7 +58,9 @@ fn corrections_are_deterministic_play_data_and_pool_with_play() {
             .unwrap();
         let out = dir.path().join(name);
         let (_, report) = pool
-            .install(|| record_corrections(&policy, 6, &cfg, &out, |_, _| {}))
+            .install(|| {
+                record_corrections(&policy, 6, &cfg, &out, |_, _| ControlFlow::Continue(()))
+            })
             .unwrap();
         (report, out)
     };
@@ -70,6 +73,41 @@ fn corrections_are_deterministic_play_data_and_pool_with_play() {
         "same seed, other thread count: same bytes"
     );
     assert_eq!(report.episodes, 6);
+    assert!(!one.join("partial").exists());
+
+    // Stopped after its first batch (4 episodes), then run again: the same bytes and counts.
+    let stopped = dir.path().join("stopped");
+    let e =
+        record_corrections(&policy, 6, &cfg, &stopped, |_, _| ControlFlow::Break(())).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EvalError::Interrupted {
+                done: 4,
+                count: 6,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    let (_, resumed) =
+        record_corrections(&policy, 6, &cfg, &stopped, |_, _| ControlFlow::Continue(())).unwrap();
+    assert_eq!(resumed.resumed, 4);
+    assert_eq!(
+        CorrectionReport {
+            resumed: 0,
+            ..resumed
+        },
+        report
+    );
+    for f in ["play.parquet", "play.json"] {
+        assert_eq!(
+            std::fs::read(one.join(f)).unwrap(),
+            std::fs::read(stopped.join(f)).unwrap(),
+            "{f} differs after resuming"
+        );
+    }
+    assert!(!stopped.join("partial").exists());
     let per_task: u64 = report.per_task.values().map(|c| c.episodes).sum();
     assert_eq!(per_task, 6);
     assert!(
@@ -111,6 +149,11 @@ fn corrections_are_deterministic_play_data_and_pool_with_play() {
     .unwrap();
 
     // Bad input: no episodes, no folders.
-    assert!(record_corrections(&policy, 0, &cfg, &dir.path().join("none"), |_, _| {}).is_err());
+    assert!(
+        record_corrections(&policy, 0, &cfg, &dir.path().join("none"), |_, _| {
+            ControlFlow::Continue(())
+        })
+        .is_err()
+    );
     assert!(PlayData::load_many(&[]).is_err());
 }

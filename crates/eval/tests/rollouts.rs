@@ -3,9 +3,10 @@
 
 use std::ops::ControlFlow;
 
+use belt_eval::EvalError;
 use belt_eval::play::record_play;
 use belt_eval::rollouts::{
-    RolloutConfig, collect_rollouts, collect_rollouts_with, pose_from_observation,
+    RolloutConfig, RolloutReport, collect_rollouts, collect_rollouts_with, pose_from_observation,
 };
 use belt_learn::{
     Arch, PlayData, Policy, RolloutData, TdcConfig, TrainConfig, train_policy, train_tdc,
@@ -86,7 +87,7 @@ fn rollouts_are_deterministic_and_readable() {
                         ..RolloutConfig::default()
                     },
                     &out,
-                    |_, _| {},
+                    |_, _| ControlFlow::Continue(()),
                 )
             })
             .unwrap();
@@ -103,6 +104,78 @@ fn rollouts_are_deterministic_and_readable() {
             "{f} differs between 1 and 2 threads"
         );
     }
+    assert!(
+        !a.join("partial").exists(),
+        "the finished batches go once the folder is complete"
+    );
+
+    // Stopped after its first batch, then run again: the stored batch is read back, the rest
+    // simulated, and the folder is the uninterrupted run's to the byte.
+    let stopped = dir.path().join("stopped");
+    let cfg = RolloutConfig {
+        seed: 9,
+        batch: 3,
+        ..RolloutConfig::default()
+    };
+    let e = collect_rollouts_with(&policy, &play_dir, 5, &cfg, &stopped, |_, _| {
+        ControlFlow::Break(())
+    })
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EvalError::Interrupted {
+                done: 3,
+                count: 5,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("resume"), "{e}");
+    // Another seed into the same folder is refused, naming what differs.
+    let other = RolloutConfig {
+        seed: 10,
+        ..cfg.clone()
+    };
+    let e = collect_rollouts_with(&policy, &play_dir, 5, &other, &stopped, |_, _| {
+        ControlFlow::Continue(())
+    })
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("settings.seed: 9 there, 10 now"),
+        "{e}"
+    );
+    let mut first = None;
+    let resumed = collect_rollouts_with(&policy, &play_dir, 5, &cfg, &stopped, |done, _| {
+        first.get_or_insert(done);
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    assert_eq!(resumed.resumed, 3);
+    assert_eq!(first, Some(3), "progress starts from the stored batch");
+    assert_eq!(
+        RolloutReport {
+            resumed: 0,
+            ..resumed
+        },
+        r1,
+        "the same counts as the uninterrupted run"
+    );
+    for f in [
+        "play.parquet",
+        "rollouts.parquet",
+        "play.json",
+        "rollouts.json",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(stopped.join(f)).unwrap(),
+            "{f} differs after resuming"
+        );
+    }
+    assert!(!stopped.join("partial").exists());
+
     let data = RolloutData::load(&a).unwrap();
     assert_eq!(data.infos.len(), 5);
     assert_eq!(data.play.rows() as u64, r1.rows);
@@ -132,7 +205,7 @@ fn rollouts_are_deterministic_and_readable() {
             ..RolloutConfig::default()
         },
         &long,
-        |_, _| {},
+        |_, _| ControlFlow::Continue(()),
     )
     .unwrap();
     let data = RolloutData::load(&long).unwrap();
@@ -164,14 +237,17 @@ fn rollouts_are_deterministic_and_readable() {
             ..RolloutConfig::default()
         },
         &dir.path().join("bad"),
-        |_, _| {},
+        |_, _| ControlFlow::Continue(()),
     )
     .unwrap_err();
     assert!(e.to_string().contains("any_goal_fraction"), "{e}");
 
     // The default entry point and the TDC accept the rollout folder as play data.
     let c = dir.path().join("c");
-    collect_rollouts(&policy, &play_dir, 2, 1, &c, |_, _| {}).unwrap();
+    collect_rollouts(&policy, &play_dir, 2, 1, &c, |_, _| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
     let tdc_cfg = TdcConfig {
         hidden: 16,
         layers: 1,
@@ -190,6 +266,9 @@ fn rollouts_are_deterministic_and_readable() {
     )
     .unwrap();
 
-    let e = collect_rollouts(&policy, &play_dir, 0, 1, &c, |_, _| {}).unwrap_err();
+    let e = collect_rollouts(&policy, &play_dir, 0, 1, &c, |_, _| {
+        ControlFlow::Continue(())
+    })
+    .unwrap_err();
     assert!(e.to_string().contains("count"), "{e}");
 }

@@ -40,6 +40,7 @@ fn rollouts_from_real_policy() {
         &out,
         |d, n| {
             eprintln!("{d}/{n} rollouts");
+            std::ops::ControlFlow::Continue(())
         },
     )
     .unwrap();

@@ -606,7 +606,7 @@ pub const ROLLOUT_SIDECAR_FILE: &str = "rollouts.json";
 pub const ROLLOUT_DATA_FILE: &str = "rollouts.parquet";
 
 /// What is known about one policy rollout besides its states and actions.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RolloutInfo {
     /// Row of the play data the goal offset was counted from.
     pub play_row: u32,

@@ -1,0 +1,345 @@
+//! Resumable batched data jobs: `belt rollouts` (D_π) and `belt corrections`.
+//!
+//! Both jobs simulate items `0..count` in batches, and item `k` depends only on `k` and the
+//! job's settings. A [`BatchStore`] saves every finished batch under `<out>/partial/` before
+//! the batch is handed to the output writer. When a job is killed, or stopped by its progress
+//! callback, running the same command again reads the saved batches back instead of
+//! simulating them and goes on from the first missing one. The output is then the same, byte
+//! for byte, as an uninterrupted run's: the writer is fed the same items in the same order.
+//! The folder is removed once the output is complete.
+//!
+//! `partial/job.json` holds what decides the items (the job's settings, seed, count, the
+//! policy's and the data's hashes, and the build's version). A partial folder left by a job
+//! with other settings is refused with an error naming what differs, never mixed in and
+//! never silently deleted. Batch files are written under a temporary name and renamed into
+//! place, so a kill during a write leaves no half batch behind.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+use belt_playground::Playground;
+use rayon::prelude::*;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::{EvalError, Result};
+
+/// The folder inside a job's output folder that holds its finished batches.
+pub const PARTIAL_DIR: &str = "partial";
+const JOB_FILE: &str = "job.json";
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
+    move |source| EvalError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// The fields in which two job descriptions differ, as dotted paths into nested objects
+/// (`settings.seed: 1 there, 2 now`), for the error message.
+fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> String {
+    fn walk(
+        prefix: &str,
+        a: Option<&serde_json::Value>,
+        b: Option<&serde_json::Value>,
+        out: &mut Vec<String>,
+    ) {
+        if a == b {
+            return;
+        }
+        if let (Some(serde_json::Value::Object(a)), Some(serde_json::Value::Object(b))) = (a, b) {
+            let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                walk(&path, a.get(k), b.get(k), out);
+            }
+            return;
+        }
+        let show = |v: Option<&serde_json::Value>| {
+            v.map_or_else(|| "none".to_string(), serde_json::Value::to_string)
+        };
+        let name = if prefix.is_empty() { "the job" } else { prefix };
+        out.push(format!("{name}: {} there, {} now", show(a), show(b)));
+    }
+    let mut out = Vec::new();
+    walk("", Some(a), Some(b), &mut out);
+    out.join("; ")
+}
+
+/// The finished batches of one data job (see the module docs).
+#[derive(Debug)]
+pub(crate) struct BatchStore {
+    dir: PathBuf,
+    count: usize,
+    batch: usize,
+    /// Items in the batches found on disk when the store was opened.
+    saved: usize,
+}
+
+impl BatchStore {
+    /// Opens `<out_dir>/partial` for a job of `count` items in batches of `batch`, described
+    /// by `job` (a JSON object; `count` and `batch` are added to it). Batches saved by the same job are kept for
+    /// [`BatchStore::run`]; a folder saved by another job is an error.
+    pub(crate) fn open(
+        out_dir: &Path,
+        job: serde_json::Value,
+        count: usize,
+        batch: usize,
+    ) -> Result<Self> {
+        let batch = batch.max(1);
+        let dir = out_dir.join(PARTIAL_DIR);
+        let mut job = match job {
+            serde_json::Value::Object(fields) => fields,
+            other => serde_json::Map::from_iter([("job".to_string(), other)]),
+        };
+        job.insert("count".into(), count.into());
+        job.insert("batch".into(), batch.into());
+        let job = serde_json::Value::Object(job);
+        let job_path = dir.join(JOB_FILE);
+        let mut store = Self {
+            dir,
+            count,
+            batch,
+            saved: 0,
+        };
+        if job_path.is_file() {
+            let text = std::fs::read_to_string(&job_path).map_err(io(&job_path))?;
+            let found: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| EvalError::Format {
+                    path: job_path.clone(),
+                    reason: format!("{e}; remove {} to start afresh", store.dir.display()),
+                })?;
+            if found != job {
+                return Err(EvalError::PartialJob {
+                    dir: store.dir.clone(),
+                    differs: differing_fields(&found, &job),
+                });
+            }
+            while store.saved < count && store.batch_path(store.saved).is_file() {
+                store.saved += batch.min(count - store.saved);
+            }
+        } else {
+            std::fs::create_dir_all(&store.dir).map_err(io(&store.dir))?;
+            let text = serde_json::to_string_pretty(&job).map_err(|e| EvalError::Format {
+                path: job_path.clone(),
+                reason: e.to_string(),
+            })?;
+            write_atomic(&job_path, text.as_bytes())?;
+        }
+        Ok(store)
+    }
+
+    /// Items already simulated by an earlier run of this job.
+    pub(crate) fn saved(&self) -> usize {
+        self.saved
+    }
+
+    fn batch_path(&self, start: usize) -> PathBuf {
+        self.dir.join(format!("batch-{start:010}.bin"))
+    }
+
+    fn load<T: DeserializeOwned>(&self, start: usize, n: usize) -> Result<Vec<T>> {
+        let path = self.batch_path(start);
+        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        let bad = |reason: String| EvalError::Format {
+            path: path.clone(),
+            reason: format!("{reason}; remove it to simulate that batch again"),
+        };
+        let items: Vec<T> = postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()))?;
+        if items.len() != n {
+            return Err(bad(format!("{} items, expected {n}", items.len())));
+        }
+        Ok(items)
+    }
+
+    fn save<T: Serialize>(&self, start: usize, items: &[T]) -> Result<()> {
+        let path = self.batch_path(start);
+        let bytes = postcard::to_stdvec(items).map_err(|e| EvalError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        write_atomic(&path, &bytes)
+    }
+
+    /// Hands items `0..count` to `consume` in order: first those of the saved batches, read
+    /// back, then the rest, simulated in batches on rayon (one environment per worker task)
+    /// and each batch saved before it is consumed. `progress(done, count)` is called after the
+    /// saved batches and after every new batch; [`ControlFlow::Break`] stops the job with
+    /// [`EvalError::Interrupted`], keeping what is saved. Item `k` must depend only on `k` (its
+    /// own random stream and a full reset), so the output does not depend on the thread count
+    /// or on where a run was interrupted.
+    pub(crate) fn run<T: Send + Serialize + DeserializeOwned>(
+        &self,
+        item: impl Fn(&mut Playground, usize) -> Result<T> + Sync,
+        mut consume: impl FnMut(T) -> Result<()>,
+        mut progress: impl FnMut(usize, usize) -> ControlFlow<()>,
+    ) -> Result<()> {
+        let interrupted = |done| EvalError::Interrupted {
+            done,
+            count: self.count,
+            dir: self.dir.clone(),
+        };
+        let mut done = 0;
+        while done < self.saved {
+            let n = self.batch.min(self.count - done);
+            for t in self.load::<T>(done, n)? {
+                consume(t)?;
+            }
+            done += n;
+        }
+        if done > 0 && progress(done, self.count).is_break() {
+            return Err(interrupted(done));
+        }
+        let workers = rayon::current_num_threads().max(1);
+        while done < self.count {
+            let n = self.batch.min(self.count - done);
+            let per = n.div_ceil(workers * 4).max(1);
+            let ids: Vec<usize> = (done..done + n).collect();
+            let items: Vec<T> = ids
+                .par_chunks(per)
+                .map(|ks| -> Result<Vec<T>> {
+                    let mut env = Playground::new()?;
+                    ks.iter().map(|&k| item(&mut env, k)).collect()
+                })
+                .collect::<Result<Vec<_>>>()?
+                .into_iter()
+                .flatten()
+                .collect();
+            self.save(done, &items)?;
+            for t in items {
+                consume(t)?;
+            }
+            done += n;
+            if progress(done, self.count).is_break() && done < self.count {
+                return Err(interrupted(done));
+            }
+        }
+        Ok(())
+    }
+
+    /// Removes the partial folder; call once the output is complete.
+    pub(crate) fn finish(self) -> Result<()> {
+        std::fs::remove_dir_all(&self.dir).map_err(io(&self.dir))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    fn job(seed: u64) -> serde_json::Value {
+        serde_json::json!({ "kind": "test", "settings": { "seed": seed, "batch": 4 } })
+    }
+
+    /// A test item: its index and a payload whose length varies.
+    type Item = (usize, Vec<f32>);
+
+    /// Runs the store; returns what was consumed and which items were simulated.
+    fn run(store: &BatchStore, stop_after: Option<usize>) -> (Result<()>, Vec<Item>, Vec<usize>) {
+        let simulated = Mutex::new(Vec::new());
+        let mut out = Vec::new();
+        let r = store.run(
+            |_, k| {
+                simulated.lock().unwrap().push(k);
+                Ok((k, vec![k as f32 * 0.5; k % 3]))
+            },
+            |t| {
+                out.push(t);
+                Ok(())
+            },
+            |done, _| match stop_after {
+                Some(s) if done >= s => ControlFlow::Break(()),
+                _ => ControlFlow::Continue(()),
+            },
+        );
+        let mut sim = simulated.into_inner().unwrap();
+        sim.sort_unstable();
+        (r, out, sim)
+    }
+
+    #[test]
+    fn a_stopped_job_resumes_where_it_stopped_and_gives_the_same_items() {
+        let dir = tempfile::tempdir().unwrap();
+        let whole = BatchStore::open(&dir.path().join("whole"), job(1), 10, 4).unwrap();
+        let (r, expected, sim) = run(&whole, None);
+        r.unwrap();
+        assert_eq!(sim, (0..10).collect::<Vec<_>>());
+        whole.finish().unwrap();
+        assert!(!dir.path().join("whole").join(PARTIAL_DIR).exists());
+
+        let out = dir.path().join("stopped");
+        let first = BatchStore::open(&out, job(1), 10, 4).unwrap();
+        assert_eq!(first.saved(), 0);
+        let (r, _, sim) = run(&first, Some(4));
+        match r {
+            Err(EvalError::Interrupted {
+                done: 4, count: 10, ..
+            }) => {}
+            other => panic!("expected an interruption after 4 of 10, got {other:?}"),
+        }
+        assert_eq!(sim, (0..4).collect::<Vec<_>>());
+        // A kill in the middle of writing the next batch leaves only its temporary file.
+        std::fs::write(out.join(PARTIAL_DIR).join("batch-0000000004.tmp"), b"cut").unwrap();
+
+        let second = BatchStore::open(&out, job(1), 10, 4).unwrap();
+        assert_eq!(second.saved(), 4);
+        let (r, items, sim) = run(&second, None);
+        r.unwrap();
+        assert_eq!(
+            sim,
+            (4..10).collect::<Vec<_>>(),
+            "only the missing items are simulated"
+        );
+        assert_eq!(items, expected);
+        second.finish().unwrap();
+    }
+
+    #[test]
+    fn a_partial_folder_of_another_job_is_refused_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let _ = run(&store, Some(4));
+        let e = BatchStore::open(dir.path(), job(2), 10, 4).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("settings.seed: 1 there, 2 now"), "{msg}");
+        assert!(
+            !msg.contains("settings.batch"),
+            "only what differs is named: {msg}"
+        );
+        assert!(msg.contains("remove"), "{msg}");
+        let e = BatchStore::open(dir.path(), job(1), 12, 4).unwrap_err();
+        assert!(e.to_string().contains("count: 10 there, 12 now"), "{e}");
+        // The saved batch is still there for the original job.
+        assert_eq!(
+            BatchStore::open(dir.path(), job(1), 10, 4).unwrap().saved(),
+            4
+        );
+    }
+
+    #[test]
+    fn a_damaged_batch_file_is_an_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let _ = run(&store, Some(4));
+        let path = dir.path().join(PARTIAL_DIR).join("batch-0000000000.bin");
+        std::fs::write(&path, b"\xff\xff").unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let (r, _, _) = run(&store, None);
+        let msg = r.unwrap_err().to_string();
+        assert!(msg.contains("batch-0000000000.bin"), "{msg}");
+    }
+}
