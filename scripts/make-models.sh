@@ -13,9 +13,8 @@
 #   task model (D_pi) and action model (play + D_pi)           -> models/task-model, models/action-model
 #   BELT's 2,500 goal samples drawn from D_pi                  -> models/goals.json
 # Each training run resumes when the script is rerun after an interruption; a finished run is
-# left as it is, a finished data folder is not recorded again, and an interrupted
-# `belt corrections` or `belt rollouts` goes on from its finished batches (`belt play` is one
-# sequential generator and starts over). MINUTES=... changes the
+# left as it is, a finished data folder is not recorded again, and an interrupted `belt play`,
+# `belt corrections` or `belt rollouts` goes on from what it saved. MINUTES=... changes the
 # amount of play, ROUNDS=... the number of correction rounds, CORRECTIONS=... their size,
 # GCBC_STEPS=... the shipped GCBC's training length, NOISE_SCALE=... the shipped policies'
 # sampling noise scale,

@@ -88,11 +88,19 @@ pub fn play(args: &PlayArgs) -> Result<()> {
             config.reach_probability + config.pause_probability
         );
     }
-    let (sidecar, stats) = record_play(args.minutes, config, &args.out, |done, _| {
-        bar.set_position(done)
+    let recording = record_play(args.minutes, config, &args.out, |done, _| {
+        bar.set_position(done);
+        ControlFlow::Continue(())
     })
     .with_context(|| format!("recording play data into {}", args.out.display()))?;
     bar.finish_and_clear();
+    say_resumed(
+        recording.resumed_steps as usize,
+        total as usize,
+        "steps",
+        &args.out,
+    );
+    let (sidecar, stats) = (recording.sidecar, recording.stats);
     let wall = t.elapsed().as_secs_f64();
     let succeeded: u64 = stats.per_task.values().map(|c| c.succeeded).sum();
     let attempted: u64 = stats.per_task.values().map(|c| c.attempted).sum();

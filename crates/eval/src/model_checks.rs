@@ -71,7 +71,9 @@ pub fn fresh_check_data(
         seed: fresh.seed,
         ..PlayConfig::default()
     };
-    record_play(fresh.play_minutes, config, &play, |_, _| {})?;
+    record_play(fresh.play_minutes, config, &play, |_, _| {
+        std::ops::ControlFlow::Continue(())
+    })?;
     collect_rollouts(
         policy,
         &play,

@@ -1,6 +1,7 @@
-//! Resumable batched data jobs: `belt rollouts` (D_π) and `belt corrections`.
+//! Resumable data jobs: `belt rollouts` (D_π) and `belt corrections` through a
+//! [`BatchStore`], `belt play` through a [`PartialDir`] of segments (`crate::play`).
 //!
-//! Both jobs simulate items `0..count` in batches, and item `k` depends only on `k` and the
+//! The two batched jobs simulate items `0..count` in batches, and item `k` depends only on `k` and the
 //! job's settings. A [`BatchStore`] saves every finished batch under `<out>/partial/` before
 //! the batch is handed to the output writer. When a job is killed, or stopped by its progress
 //! callback, running the same command again reads the saved batches back instead of
@@ -79,10 +80,96 @@ fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> String {
     out.join("; ")
 }
 
+fn batch_name(start: usize) -> String {
+    format!("batch-{start:010}.bin")
+}
+
+/// A job's `<out>/partial` folder: its `job.json` and the named parts it has saved.
+#[derive(Debug)]
+pub(crate) struct PartialDir {
+    dir: PathBuf,
+}
+
+impl PartialDir {
+    /// Opens `<out_dir>/partial` for the job described by `job` (a JSON object), creating it
+    /// if there is none. A folder saved by a job with another description is an error naming
+    /// the fields that differ.
+    pub(crate) fn open(out_dir: &Path, job: &serde_json::Value) -> Result<Self> {
+        let dir = out_dir.join(PARTIAL_DIR);
+        let job_path = dir.join(JOB_FILE);
+        if job_path.is_file() {
+            let text = std::fs::read_to_string(&job_path).map_err(io(&job_path))?;
+            let found: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| EvalError::Format {
+                    path: job_path.clone(),
+                    reason: format!("{e}; remove {} to start afresh", dir.display()),
+                })?;
+            if &found != job {
+                return Err(EvalError::PartialJob {
+                    differs: differing_fields(&found, job),
+                    dir,
+                });
+            }
+        } else {
+            std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+            let text = serde_json::to_string_pretty(job).map_err(|e| EvalError::Format {
+                path: job_path.clone(),
+                reason: e.to_string(),
+            })?;
+            write_atomic(&job_path, text.as_bytes())?;
+        }
+        Ok(Self { dir })
+    }
+
+    /// The folder.
+    pub(crate) fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Whether the part `name` was saved.
+    pub(crate) fn has(&self, name: &str) -> bool {
+        self.path(name).is_file()
+    }
+
+    /// Reads the part `name` back.
+    pub(crate) fn load<T: DeserializeOwned>(&self, name: &str) -> Result<T> {
+        let path = self.path(name);
+        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        postcard::from_bytes(&bytes).map_err(|e| self.damaged(name, e.to_string()))
+    }
+
+    /// The error for a part that cannot be used.
+    pub(crate) fn damaged(&self, name: &str, reason: String) -> EvalError {
+        EvalError::Format {
+            path: self.path(name),
+            reason: format!("{reason}; remove it to simulate that part again"),
+        }
+    }
+
+    /// Saves `value` as the part `name` (postcard, through a temporary file and a rename).
+    pub(crate) fn save<T: Serialize + ?Sized>(&self, name: &str, value: &T) -> Result<()> {
+        let path = self.path(name);
+        let bytes = postcard::to_stdvec(value).map_err(|e| EvalError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        write_atomic(&path, &bytes)
+    }
+
+    /// Removes the folder; call once the output is complete.
+    pub(crate) fn finish(self) -> Result<()> {
+        std::fs::remove_dir_all(&self.dir).map_err(io(&self.dir))
+    }
+}
+
 /// The finished batches of one data job (see the module docs).
 #[derive(Debug)]
 pub(crate) struct BatchStore {
-    dir: PathBuf,
+    partial: PartialDir,
     count: usize,
     batch: usize,
     /// Items in the batches found on disk when the store was opened.
@@ -91,8 +178,8 @@ pub(crate) struct BatchStore {
 
 impl BatchStore {
     /// Opens `<out_dir>/partial` for a job of `count` items in batches of `batch`, described
-    /// by `job` (a JSON object; `count` and `batch` are added to it). Batches saved by the same job are kept for
-    /// [`BatchStore::run`]; a folder saved by another job is an error.
+    /// by `job` (a JSON object; `count` and `batch` are added to it). Batches saved by the
+    /// same job are kept for [`BatchStore::run`]; a folder saved by another job is an error.
     pub(crate) fn open(
         out_dir: &Path,
         job: serde_json::Value,
@@ -100,44 +187,20 @@ impl BatchStore {
         batch: usize,
     ) -> Result<Self> {
         let batch = batch.max(1);
-        let dir = out_dir.join(PARTIAL_DIR);
         let mut job = match job {
             serde_json::Value::Object(fields) => fields,
             other => serde_json::Map::from_iter([("job".to_string(), other)]),
         };
         job.insert("count".into(), count.into());
         job.insert("batch".into(), batch.into());
-        let job = serde_json::Value::Object(job);
-        let job_path = dir.join(JOB_FILE);
         let mut store = Self {
-            dir,
+            partial: PartialDir::open(out_dir, &serde_json::Value::Object(job))?,
             count,
             batch,
             saved: 0,
         };
-        if job_path.is_file() {
-            let text = std::fs::read_to_string(&job_path).map_err(io(&job_path))?;
-            let found: serde_json::Value =
-                serde_json::from_str(&text).map_err(|e| EvalError::Format {
-                    path: job_path.clone(),
-                    reason: format!("{e}; remove {} to start afresh", store.dir.display()),
-                })?;
-            if found != job {
-                return Err(EvalError::PartialJob {
-                    dir: store.dir.clone(),
-                    differs: differing_fields(&found, &job),
-                });
-            }
-            while store.saved < count && store.batch_path(store.saved).is_file() {
-                store.saved += batch.min(count - store.saved);
-            }
-        } else {
-            std::fs::create_dir_all(&store.dir).map_err(io(&store.dir))?;
-            let text = serde_json::to_string_pretty(&job).map_err(|e| EvalError::Format {
-                path: job_path.clone(),
-                reason: e.to_string(),
-            })?;
-            write_atomic(&job_path, text.as_bytes())?;
+        while store.saved < count && store.partial.has(&batch_name(store.saved)) {
+            store.saved += batch.min(count - store.saved);
         }
         Ok(store)
     }
@@ -147,31 +210,14 @@ impl BatchStore {
         self.saved
     }
 
-    fn batch_path(&self, start: usize) -> PathBuf {
-        self.dir.join(format!("batch-{start:010}.bin"))
-    }
-
     fn load<T: DeserializeOwned>(&self, start: usize, n: usize) -> Result<Vec<T>> {
-        let path = self.batch_path(start);
-        let bytes = std::fs::read(&path).map_err(io(&path))?;
-        let bad = |reason: String| EvalError::Format {
-            path: path.clone(),
-            reason: format!("{reason}; remove it to simulate that batch again"),
-        };
-        let items: Vec<T> = postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()))?;
+        let name = batch_name(start);
+        let items: Vec<T> = self.partial.load(&name)?;
         if items.len() != n {
-            return Err(bad(format!("{} items, expected {n}", items.len())));
+            let reason = format!("{} items, expected {n}", items.len());
+            return Err(self.partial.damaged(&name, reason));
         }
         Ok(items)
-    }
-
-    fn save<T: Serialize>(&self, start: usize, items: &[T]) -> Result<()> {
-        let path = self.batch_path(start);
-        let bytes = postcard::to_stdvec(items).map_err(|e| EvalError::Format {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
-        write_atomic(&path, &bytes)
     }
 
     /// Hands items `0..count` to `consume` in order: first those of the saved batches, read
@@ -190,7 +236,7 @@ impl BatchStore {
         let interrupted = |done| EvalError::Interrupted {
             done,
             count: self.count,
-            dir: self.dir.clone(),
+            dir: self.partial.dir().to_path_buf(),
         };
         let mut done = 0;
         while done < self.saved {
@@ -218,7 +264,7 @@ impl BatchStore {
                 .into_iter()
                 .flatten()
                 .collect();
-            self.save(done, &items)?;
+            self.partial.save(&batch_name(done), &items)?;
             for t in items {
                 consume(t)?;
             }
@@ -232,7 +278,7 @@ impl BatchStore {
 
     /// Removes the partial folder; call once the output is complete.
     pub(crate) fn finish(self) -> Result<()> {
-        std::fs::remove_dir_all(&self.dir).map_err(io(&self.dir))
+        self.partial.finish()
     }
 }
 

@@ -37,7 +37,7 @@ fn corrections_are_deterministic_play_data_and_pool_with_play() {
             ..PlayConfig::default()
         },
         &play_dir,
-        |_, _| {},
+        |_, _| ControlFlow::Continue(()),
     )
     .unwrap();
     let rep = train_policy(&tiny(2), &play_dir, dir.path().join("policy"), |_| {

@@ -7,6 +7,7 @@ use belt_learn::PlayData;
 use belt_playground::detect::detect;
 use belt_playground::play::PlayConfig;
 use belt_playground::task::Task;
+use std::ops::ControlFlow;
 
 #[test]
 fn completion_goals_show_a_task_just_done_on_their_episode() {
@@ -20,7 +21,7 @@ fn completion_goals_show_a_task_just_done_on_their_episode() {
             ..PlayConfig::default()
         },
         &play_dir,
-        |_, _| {},
+        |_, _| ControlFlow::Continue(()),
     )
     .unwrap();
     let play = PlayData::load(&play_dir).unwrap();

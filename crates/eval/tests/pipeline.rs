@@ -11,14 +11,17 @@ fn play_train_and_check_end_to_end() {
     let dir = tempfile::tempdir().unwrap();
     let (data_dir, out_dir) = (dir.path().join("play"), dir.path().join("train"));
     let mut calls = 0;
-    let (sidecar, stats) = record_play(
+    let belt_eval::play::PlayRecording { sidecar, stats, .. } = record_play(
         2.0,
         PlayConfig {
             seed: 5,
             ..PlayConfig::default()
         },
         &data_dir,
-        |_, _| calls += 1,
+        |_, _| {
+            calls += 1;
+            std::ops::ControlFlow::Continue(())
+        },
     )
     .unwrap();
     assert_eq!(sidecar.rows, 3600);

@@ -25,7 +25,7 @@ fn rollouts_are_deterministic_and_readable() {
             ..PlayConfig::default()
         },
         &play_dir,
-        |_, _| {},
+        |_, _| ControlFlow::Continue(()),
     )
     .unwrap();
     let cfg = TrainConfig {

@@ -88,6 +88,31 @@ pub struct PlayStep<'a> {
     pub next: &'a Observation,
 }
 
+/// Where a play stream stands at the start of an episode: everything
+/// [`PlayGenerator::run_from`] needs to go on from there and produce the same steps as an
+/// uninterrupted run (the environment is fully reset at every episode, so it carries nothing).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlayCheckpoint {
+    /// The generator's random stream position (ChaCha8 words drawn from the seed's stream).
+    pub word_pos: u128,
+    /// The next episode's index.
+    pub episode: u32,
+    /// Control steps emitted before it.
+    pub emitted: u64,
+    /// The statistics so far (the skill choice depends on the attempts counted).
+    pub stats: PlayStats,
+}
+
+/// What [`PlayGenerator::run_from`] hands its sink: a control step, or the checkpoint at the
+/// start of an episode (before its reset is drawn).
+#[derive(Debug, Clone, Copy)]
+pub enum PlayEvent<'a> {
+    /// One control step.
+    Step(PlayStep<'a>),
+    /// An episode is about to start from here.
+    Checkpoint(&'a PlayCheckpoint),
+}
+
 /// Attempts and detector-judged successes of one task in a stream.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TaskCounts {
@@ -305,25 +330,57 @@ impl PlayGenerator {
         &self.config
     }
 
-    /// Runs `total_steps` control steps of play, handing each to `sink` in order, and returns
-    /// the stream's statistics. An error from the sink stops the run and is returned; an
+    /// Runs `total_steps` control steps of play from the start of the seed's stream, handing
+    /// each to `sink` in order, and returns the stream's statistics. An error from the sink stops the run and is returned; an
     /// unstable simulation ends the current episode only.
     pub fn run(
         &mut self,
         total_steps: u64,
         mut sink: impl FnMut(PlayStep<'_>) -> Result<()>,
     ) -> Result<PlayStats> {
-        let mut stats = PlayStats::default();
+        self.run_from(
+            &PlayCheckpoint::default(),
+            total_steps,
+            |event| match event {
+                PlayEvent::Step(step) => sink(step),
+                PlayEvent::Checkpoint(_) => Ok(()),
+            },
+        )
+    }
+
+    /// [`PlayGenerator::run`] from `from` (the [`PlayCheckpoint::default`] is the stream's
+    /// start), handing the sink every step and, before every episode, the checkpoint to go on
+    /// from there. A run from a checkpoint a run of the same settings handed out gives the
+    /// rest of that run's steps, the same to the bit, and its statistics. `from.emitted` counts
+    /// towards `total_steps`.
+    pub fn run_from(
+        &mut self,
+        from: &PlayCheckpoint,
+        total_steps: u64,
+        mut sink: impl FnMut(PlayEvent<'_>) -> Result<()>,
+    ) -> Result<PlayStats> {
+        self.rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+        self.rng.set_word_pos(from.word_pos);
+        let mut stats = from.stats.clone();
         let episode_len = (self.config.episode_minutes.max(0.0) * 60.0 * CONTROL_HZ) as u64;
         let episode_len = episode_len.max(1);
         let mut cur = Cursor {
-            episode: 0,
+            episode: from.episode,
             t: 0,
-            emitted: 0,
+            emitted: from.emitted,
             total: total_steps,
         };
         let resets = symbolic::reset_states();
         while cur.emitted < cur.total {
+            sink(PlayEvent::Checkpoint(&PlayCheckpoint {
+                word_pos: self.rng.get_word_pos(),
+                episode: cur.episode,
+                emitted: cur.emitted,
+                stats: PlayStats {
+                    steps: cur.emitted,
+                    ..stats.clone()
+                },
+            }))?;
             // A new episode.
             let s = resets[self.rng.random_range(0..resets.len())];
             let pose = start_pose_for(&s, &mut self.rng);
@@ -357,18 +414,18 @@ impl PlayGenerator {
 
     fn emit(
         cur: &mut Cursor,
-        sink: &mut impl FnMut(PlayStep<'_>) -> Result<()>,
+        sink: &mut impl FnMut(PlayEvent<'_>) -> Result<()>,
         obs: &Observation,
         action: &Action,
         next: &Observation,
     ) -> std::result::Result<(), Halt> {
-        sink(PlayStep {
+        sink(PlayEvent::Step(PlayStep {
             episode: cur.episode,
             t: cur.t,
             obs,
             action,
             next,
-        })
+        }))
         .map_err(Halt::Error)?;
         cur.t += 1;
         cur.emitted += 1;
@@ -383,7 +440,7 @@ impl PlayGenerator {
         left: usize,
         cur: &mut Cursor,
         stats: &mut PlayStats,
-        sink: &mut impl FnMut(PlayStep<'_>) -> Result<()>,
+        sink: &mut impl FnMut(PlayEvent<'_>) -> Result<()>,
     ) -> std::result::Result<(), Halt> {
         let r: f64 = self.rng.random();
         let c = self.config;
@@ -465,7 +522,7 @@ impl PlayGenerator {
         obs: &mut Observation,
         left: usize,
         cur: &mut Cursor,
-        sink: &mut impl FnMut(PlayStep<'_>) -> Result<()>,
+        sink: &mut impl FnMut(PlayEvent<'_>) -> Result<()>,
     ) -> std::result::Result<(), Halt> {
         let target = [
             self.rng.random_range(-0.5..0.5),

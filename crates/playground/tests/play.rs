@@ -2,18 +2,14 @@
 
 use std::time::Instant;
 
-use belt_playground::play::{PlayConfig, PlayGenerator, PlayStats};
+use belt_playground::play::{PlayCheckpoint, PlayConfig, PlayEvent, PlayGenerator, PlayStats};
 
 fn stream(config: PlayConfig, steps: u64) -> (Vec<u64>, PlayStats) {
     let mut generator = PlayGenerator::new(config).expect("generator");
     let mut bits = Vec::new();
     let stats = generator
         .run(steps, |s| {
-            bits.push(u64::from(s.episode));
-            bits.push(u64::from(s.t));
-            bits.extend(s.obs.as_slice().iter().map(|v| v.to_bits()));
-            bits.extend(s.action.to_array().iter().map(|v| v.to_bits()));
-            bits.extend(s.next.as_slice().iter().map(|v| v.to_bits()));
+            step_bits(&s, &mut bits);
             Ok(())
         })
         .expect("run");
@@ -37,6 +33,59 @@ fn play_is_deterministic_per_seed() {
     assert_eq!(sa, sb);
     let (c, _) = stream(short_episodes(8), 2_000);
     assert_ne!(a, c);
+}
+
+/// Bits of one step, as `stream` collects them.
+fn step_bits(s: &belt_playground::play::PlayStep<'_>, bits: &mut Vec<u64>) {
+    bits.push(u64::from(s.episode));
+    bits.push(u64::from(s.t));
+    bits.extend(s.obs.as_slice().iter().map(|v| v.to_bits()));
+    bits.extend(s.action.to_array().iter().map(|v| v.to_bits()));
+    bits.extend(s.next.as_slice().iter().map(|v| v.to_bits()));
+}
+
+/// A run from a checkpoint the stream handed out, on a fresh generator, gives the rest of the
+/// uninterrupted stream bit for bit, and the same statistics.
+#[test]
+fn a_run_from_a_checkpoint_goes_on_with_the_same_stream() {
+    let config = PlayConfig {
+        seed: 5,
+        episode_minutes: 0.2,
+        ..PlayConfig::default()
+    };
+    let mut whole = Vec::new();
+    let mut checkpoints: Vec<(usize, PlayCheckpoint)> = Vec::new();
+    let stats = PlayGenerator::new(config)
+        .expect("generator")
+        .run_from(&PlayCheckpoint::default(), 2_000, |event| {
+            match event {
+                PlayEvent::Step(s) => step_bits(&s, &mut whole),
+                PlayEvent::Checkpoint(c) => checkpoints.push((whole.len(), c.clone())),
+            }
+            Ok(())
+        })
+        .expect("run");
+    assert!(
+        checkpoints.len() >= 4,
+        "one checkpoint per episode: {}",
+        checkpoints.len()
+    );
+    assert_eq!(checkpoints[0].1, PlayCheckpoint::default());
+    let (at, from) = &checkpoints[2];
+    assert_eq!(from.episode, 2);
+    assert_eq!(from.emitted, 2 * 360, "two episodes of 0.2 min at 30 Hz");
+    let mut rest = Vec::new();
+    let resumed = PlayGenerator::new(config)
+        .expect("generator")
+        .run_from(from, 2_000, |event| {
+            if let PlayEvent::Step(s) = event {
+                step_bits(&s, &mut rest);
+            }
+            Ok(())
+        })
+        .expect("run from the checkpoint");
+    assert_eq!(rest, whole[*at..], "the stream goes on unchanged");
+    assert_eq!(resumed, stats);
 }
 
 /// The stream has exactly the steps asked for, episodes restart their step counter, and the
