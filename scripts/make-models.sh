@@ -41,7 +41,8 @@ data=out/play
 gcbc=out/train-gcbc-r0
 for r in $(seq 1 "$ROUNDS"); do
   # A folder without play.json is an interrupted run: the same command resumes it from its
-  # partial/ batches (crates/eval/src/resume.rs), so it is not deleted.
+  # partial/ batches (crates/eval/src/resume.rs), so it is not deleted. If the settings or
+  # the build changed since, belt refuses it, naming what differs: remove the folder then.
   if [ ! -f "out/corrections-$r/play.json" ]; then
     "$BELT" corrections --policy "$gcbc/policy" --episodes "$CORRECTIONS" --seed "$r" --out "out/corrections-$r"
   fi

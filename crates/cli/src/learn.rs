@@ -52,7 +52,7 @@ pub struct PlayArgs {
 
 /// Run `belt play`.
 pub fn play(args: &PlayArgs) -> Result<()> {
-    let total = (args.minutes.max(0.0) * 60.0 * 30.0) as u64;
+    let total = (args.minutes.max(0.0) * 60.0 * 30.0).round() as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template("play [{bar:40}] {pos}/{len} steps ({elapsed}<{eta})")?

@@ -323,7 +323,6 @@ pub fn record_corrections(
     };
     let job = serde_json::json!({
         "kind": "belt corrections",
-        "version": env!("CARGO_PKG_VERSION"),
         "settings": cfg,
         "policy": policy.config().weights_hash,
         "sampling": policy.config().sampling,

@@ -67,9 +67,10 @@ pub enum EvalError {
         /// The folder the finished batches are kept in.
         dir: std::path::PathBuf,
     },
-    /// An output folder holds the finished batches of a data job with other settings.
+    /// An output folder holds the saved work of a data job with other settings or another
+    /// build.
     #[error(
-        "{dir} holds the finished batches of a job with other settings ({differs}); run that job again to finish it, or remove {dir} to start afresh"
+        "{dir} holds the saved work of a job with other settings or another build ({differs}); run that job again to finish it, or remove {dir} to start afresh"
     )]
     PartialJob {
         /// The partial folder.

@@ -12,7 +12,7 @@
 //! - [`model_checks`]: held-out checks of the task and action models.
 //! - [`oracle`]: the oracle temporal distance from the task detectors (a diagnostic).
 //! - [`report`]: Table 1, Table 2 and the bias figure from evaluation records.
-//! - [`resume`]: resumable batched data jobs (D_π and corrective play).
+//! - [`resume`]: resumable data jobs (play, D_π and corrective play).
 //! - [`rollouts`]: D_π, policy rollouts towards play goals ([`rollouts::collect_rollouts`]).
 //! - [`planning`]: BELT on the playground: node states, tasks, goal samples, the simulator
 //!   propagator, [`planning::plan_chain`] and [`planning::execute`].

@@ -1,11 +1,13 @@
 //! Recording play data: the playground's play generator written through `belt-learn`'s
 //! Parquet writer, with the layout and action bounds in the sidecar.
 //!
-//! Resumable: at the start of an episode, once at least [`SEGMENT_STEPS`] steps have been
-//! recorded since the last save, the steps are saved as a segment under `<out>/partial/`
+//! Resumable: before an episode's reset (see `PlayGenerator::run_from`), once at least
+//! [`SEGMENT_STEPS`] steps have been recorded since the last save, the steps are saved as a segment under `<out>/partial/`
 //! together with the generator's [`PlayCheckpoint`] (see [`crate::resume`]). A rerun of a
 //! killed or stopped recording feeds the saved segments to the writer and goes on from the
 //! last checkpoint; the folder is then the same, byte for byte, as an uninterrupted run's.
+//! Segments end only with episodes, so episodes much longer than a segment give fewer points
+//! to resume from.
 
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -72,8 +74,8 @@ impl Feed {
 
 /// Record `minutes` of play (simulated time at 30 Hz) with `config` into `out`
 /// (`play.parquet` + `play.json`). `progress(steps_done, steps_total)` is called as it goes;
-/// [`ControlFlow::Break`] stops the recording with [`EvalError::Interrupted`], keeping the
-/// saved segments. A rerun with the same arguments resumes (see the module docs).
+/// [`ControlFlow::Break`] stops the recording with [`EvalError::Interrupted`] (its `done`: the
+/// steps saved, which a rerun reads back), keeping the saved segments. A rerun with the same arguments resumes (see the module docs).
 pub fn record_play(
     minutes: f64,
     config: PlayConfig,
@@ -103,10 +105,8 @@ pub fn record_play_segmented(
     let total = (minutes * 60.0 * CONTROL_HZ).round() as u64;
     let job = serde_json::json!({
         "kind": "belt play",
-        "version": env!("CARGO_PKG_VERSION"),
         "config": config,
         "steps": total,
-        "segment_steps": segment_steps,
     });
     let partial = PartialDir::open(out, &job)?;
     let interrupted = |done: u64| EvalError::Interrupted {
@@ -149,6 +149,7 @@ pub fn record_play_segmented(
     let mut generator = PlayGenerator::new(config)?;
     let mut rows: Vec<Row> = Vec::new();
     let mut done = resumed_steps;
+    let mut saved = resumed_steps;
     let mut failure = None;
     let stats = generator.run_from(&from, total, |event| {
         let step = match event {
@@ -166,6 +167,7 @@ pub fn record_play_segmented(
                         ));
                     }
                     segments += 1;
+                    saved = next.emitted;
                 }
                 return Ok(());
             }
@@ -187,7 +189,7 @@ pub fn record_play_segmented(
             && progress(done, total).is_break()
             && done < total
         {
-            failure = Some(interrupted(done));
+            failure = Some(interrupted(saved));
             return Err(belt_playground::PlaygroundError::Sink("stopped".into()));
         }
         Ok(())

@@ -1,8 +1,8 @@
 //! Resumable data jobs: `belt rollouts` (D_π) and `belt corrections` through a
-//! [`BatchStore`], `belt play` through a [`PartialDir`] of segments (`crate::play`).
+//! `BatchStore`, `belt play` through a `PartialDir` of segments ([`crate::play`]).
 //!
-//! The two batched jobs simulate items `0..count` in batches, and item `k` depends only on `k` and the
-//! job's settings. A [`BatchStore`] saves every finished batch under `<out>/partial/` before
+//! The two batched jobs simulate items `0..count` in batches, and item `k` depends only on `k`
+//! and the job's settings. A `BatchStore` saves every finished batch under `<out>/partial/` before
 //! the batch is handed to the output writer. When a job is killed, or stopped by its progress
 //! callback, running the same command again reads the saved batches back instead of
 //! simulating them and goes on from the first missing one. The output is then the same, byte
@@ -10,10 +10,12 @@
 //! The folder is removed once the output is complete.
 //!
 //! `partial/job.json` holds what decides the items (the job's settings, seed, count, the
-//! policy's and the data's hashes, and the build's version). A partial folder left by a job
+//! policy's and the data's hashes) and the build that saved them (the executable's size and
+//! modification time: a rebuild makes the folder another job's). A partial folder left by a job
 //! with other settings is refused with an error naming what differs, never mixed in and
 //! never silently deleted. Batch files are written under a temporary name and renamed into
-//! place, so a kill during a write leaves no half batch behind.
+//! place, so a killed process leaves no half batch behind (there is no fsync: after a machine
+//! crash a damaged file is possible, and it is reported by name).
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -28,6 +30,27 @@ use crate::{EvalError, Result};
 /// The folder inside a job's output folder that holds its finished batches.
 pub const PARTIAL_DIR: &str = "partial";
 const JOB_FILE: &str = "job.json";
+/// A finished job's partial folder while it is being removed.
+const REMOVING_DIR: &str = "partial.removing";
+
+/// What identifies the build that saved a partial folder: the package version and the
+/// running executable's size and modification time. A rebuild (which may change what the
+/// items are) makes a saved folder another job's, refused rather than mixed in.
+fn build_identity() -> serde_json::Value {
+    let exe = std::env::current_exe().ok();
+    let meta = exe.as_ref().and_then(|p| std::fs::metadata(p).ok());
+    let modified = meta
+        .as_ref()
+        .and_then(|m| m.modified().ok())
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map(|d| d.as_nanos().to_string());
+    serde_json::json!({
+        "version": env!("CARGO_PKG_VERSION"),
+        "executable": exe.map(|p| p.display().to_string()),
+        "executable_bytes": meta.map(|m| m.len()),
+        "executable_modified_ns": modified,
+    })
+}
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
     move |source| EvalError::Io {
@@ -91,31 +114,61 @@ pub(crate) struct PartialDir {
 }
 
 impl PartialDir {
-    /// Opens `<out_dir>/partial` for the job described by `job` (a JSON object), creating it
-    /// if there is none. A folder saved by a job with another description is an error naming
-    /// the fields that differ.
+    /// Opens `<out_dir>/partial` for the job described by `job` (a JSON object, to which the
+    /// build's identity is added), creating it if there is none. A folder saved by a job with
+    /// another description, or by another build, is an error naming the fields that differ.
     pub(crate) fn open(out_dir: &Path, job: &serde_json::Value) -> Result<Self> {
         let dir = out_dir.join(PARTIAL_DIR);
         let job_path = dir.join(JOB_FILE);
+        // What a finished job had not quite removed (see `finish`): nothing to keep.
+        let removing = out_dir.join(REMOVING_DIR);
+        if removing.exists() {
+            std::fs::remove_dir_all(&removing).map_err(io(&removing))?;
+        }
+        let mut job = match job.clone() {
+            serde_json::Value::Object(fields) => fields,
+            other => serde_json::Map::from_iter([("job".to_string(), other)]),
+        };
+        job.insert("build".into(), build_identity());
+        let text = serde_json::to_string_pretty(&job).map_err(|e| EvalError::Format {
+            path: job_path.clone(),
+            reason: e.to_string(),
+        })?;
+        let parse = |text: &str| -> Result<serde_json::Value> {
+            serde_json::from_str(text).map_err(|e| EvalError::Format {
+                path: job_path.clone(),
+                reason: format!("{e}; remove {} to start afresh", dir.display()),
+            })
+        };
         if job_path.is_file() {
-            let text = std::fs::read_to_string(&job_path).map_err(io(&job_path))?;
-            let found: serde_json::Value =
-                serde_json::from_str(&text).map_err(|e| EvalError::Format {
-                    path: job_path.clone(),
-                    reason: format!("{e}; remove {} to start afresh", dir.display()),
-                })?;
-            if &found != job {
+            // Both sides go through the same text and parser, so a float compares equal to
+            // itself even where the parser does not round-trip it exactly.
+            let found = parse(&std::fs::read_to_string(&job_path).map_err(io(&job_path))?)?;
+            let job = parse(&text)?;
+            if found != job {
                 return Err(EvalError::PartialJob {
-                    differs: differing_fields(&found, job),
+                    differs: differing_fields(&found, &job),
                     dir,
                 });
             }
         } else {
+            if dir.is_dir() {
+                let parts = std::fs::read_dir(&dir)
+                    .map_err(io(&dir))?
+                    .filter_map(|e| e.ok())
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "bin"))
+                    .count();
+                if parts > 0 {
+                    return Err(EvalError::Format {
+                        path: dir.clone(),
+                        reason: format!(
+                            "{parts} saved parts but no {JOB_FILE}, so what made them is unknown; \
+                             remove the folder to start afresh"
+                        ),
+                    });
+                }
+            }
             std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-            let text = serde_json::to_string_pretty(job).map_err(|e| EvalError::Format {
-                path: job_path.clone(),
-                reason: e.to_string(),
-            })?;
             write_atomic(&job_path, text.as_bytes())?;
         }
         Ok(Self { dir })
@@ -160,9 +213,12 @@ impl PartialDir {
         write_atomic(&path, &bytes)
     }
 
-    /// Removes the folder; call once the output is complete.
+    /// Removes the folder; call once the output is complete. It is renamed first, so a kill
+    /// during the removal cannot leave saved parts without their `job.json`.
     pub(crate) fn finish(self) -> Result<()> {
-        std::fs::remove_dir_all(&self.dir).map_err(io(&self.dir))
+        let removing = self.dir.with_file_name(REMOVING_DIR);
+        std::fs::rename(&self.dir, &removing).map_err(io(&self.dir))?;
+        std::fs::remove_dir_all(&removing).map_err(io(&removing))
     }
 }
 
@@ -246,7 +302,7 @@ impl BatchStore {
             }
             done += n;
         }
-        if done > 0 && progress(done, self.count).is_break() {
+        if done > 0 && progress(done, self.count).is_break() && done < self.count {
             return Err(interrupted(done));
         }
         let workers = rayon::current_num_threads().max(1);
@@ -374,6 +430,55 @@ mod tests {
             BatchStore::open(dir.path(), job(1), 10, 4).unwrap().saved(),
             4
         );
+    }
+
+    #[test]
+    fn a_job_with_floats_reopens_as_the_same_job() {
+        let dir = tempfile::tempdir().unwrap();
+        // 0.03f32 as an f64 has 17 digits, which serde_json's default parser does not read
+        // back exactly.
+        let job = serde_json::json!({ "noise_scale": 0.03f32, "other": [0.015f32, 0.102f32] });
+        let store = BatchStore::open(dir.path(), job.clone(), 10, 4).unwrap();
+        let _ = run(&store, Some(4));
+        assert_eq!(BatchStore::open(dir.path(), job, 10, 4).unwrap().saved(), 4);
+    }
+
+    #[test]
+    fn saved_parts_without_their_job_file_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let _ = run(&store, Some(4));
+        std::fs::remove_file(dir.path().join(PARTIAL_DIR).join(JOB_FILE)).unwrap();
+        let msg = BatchStore::open(dir.path(), job(2), 10, 4)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("no job.json"), "{msg}");
+        // A folder a finished job was removing is cleared; an empty partial folder is reused.
+        std::fs::rename(dir.path().join(PARTIAL_DIR), dir.path().join(REMOVING_DIR)).unwrap();
+        std::fs::create_dir(dir.path().join(PARTIAL_DIR)).unwrap();
+        let store = BatchStore::open(dir.path(), job(2), 10, 4).unwrap();
+        assert!(!dir.path().join(REMOVING_DIR).exists());
+        let (r, _, sim) = run(&store, None);
+        r.unwrap();
+        assert_eq!(sim.len(), 10);
+        store.finish().unwrap();
+        assert!(!dir.path().join(PARTIAL_DIR).exists());
+        assert!(!dir.path().join(REMOVING_DIR).exists());
+    }
+
+    #[test]
+    fn a_job_whose_batches_are_all_saved_finishes_whatever_progress_says() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let (r, expected, _) = run(&store, None);
+        r.unwrap();
+        // Killed after the last batch was saved, before the output was finished.
+        let again = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        assert_eq!(again.saved(), 10, "the short last batch counts");
+        let (r, items, sim) = run(&again, Some(0));
+        r.unwrap();
+        assert!(sim.is_empty());
+        assert_eq!(items, expected);
     }
 
     #[test]

@@ -422,7 +422,6 @@ pub fn collect_rollouts_with(
     };
     let job = serde_json::json!({
         "kind": "belt rollouts",
-        "version": env!("CARGO_PKG_VERSION"),
         "settings": cfg,
         "policy": policy.config().weights_hash,
         "sampling": policy.config().sampling,

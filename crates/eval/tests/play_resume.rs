@@ -42,7 +42,7 @@ fn a_stopped_play_recording_resumes_to_the_same_bytes() {
         matches!(
             e,
             EvalError::Interrupted {
-                done: 1024,
+                done: 540,
                 count: 1800,
                 ..
             }
@@ -64,8 +64,9 @@ fn a_stopped_play_recording_resumes_to_the_same_bytes() {
         ControlFlow::Continue(())
     })
     .unwrap();
-    // Progress comes every 1,024 steps, so it stopped at 1,024, in episode 6; saved was the
-    // segment of episodes 0-2 (540 steps), the next would have been saved at step 1,080.
+    // Progress comes every 1,024 steps, so it stopped at 1,024, in episode 6; saved (and
+    // reported) was the segment of episodes 0-2 (540 steps), the next would have ended at
+    // 1,080.
     assert_eq!(b.resumed_steps, 540);
     assert_eq!(first, Some(540), "progress starts from the saved segment");
     assert_eq!(b.stats, a.stats, "the whole stream's statistics");

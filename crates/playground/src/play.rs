@@ -88,7 +88,7 @@ pub struct PlayStep<'a> {
     pub next: &'a Observation,
 }
 
-/// Where a play stream stands at the start of an episode: everything
+/// Where a play stream stands before an episode's reset is drawn: everything
 /// [`PlayGenerator::run_from`] needs to go on from there and produce the same steps as an
 /// uninterrupted run (the environment is fully reset at every episode, so it carries nothing).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -103,13 +103,14 @@ pub struct PlayCheckpoint {
     pub stats: PlayStats,
 }
 
-/// What [`PlayGenerator::run_from`] hands its sink: a control step, or the checkpoint at the
-/// start of an episode (before its reset is drawn).
+/// What [`PlayGenerator::run_from`] hands its sink: a control step, or the checkpoint before
+/// an episode's reset is drawn.
 #[derive(Debug, Clone, Copy)]
 pub enum PlayEvent<'a> {
     /// One control step.
     Step(PlayStep<'a>),
-    /// An episode is about to start from here.
+    /// An episode's reset is about to be drawn from here (again, after a reset that turned
+    /// the simulation unstable).
     Checkpoint(&'a PlayCheckpoint),
 }
 
