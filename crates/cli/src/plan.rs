@@ -495,6 +495,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
                 .with_context(|| format!("--chains {n}: give a number of chains or `all`"))?,
         ),
     };
+    if count == Some(0) {
+        bail!("--chains 0 runs nothing; give at least 1, or `all`");
+    }
     let shard = parse_shard(&args.shard)?;
     if args.replays == 0 {
         bail!("--replays 0 runs nothing; give at least 1");

@@ -123,7 +123,7 @@ fn bad_planning_input_is_a_clear_error() {
     std::fs::write(&junk, "{\"not\": \"a plan\"}").unwrap();
     let r = tmp.path().join("r.jsonl");
     let r = r.to_str().unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (
             &["plan", "--chain", "open_drawer", "--model", "quantum"],
             "sim, task or action",
@@ -134,6 +134,10 @@ fn bad_planning_input_is_a_clear_error() {
             "belt-sim|belt-task",
         ),
         (&["eval", "--shard", "2/2", "--out", r], "0 <= k < n"),
+        (
+            &["eval", "--chains", "0", "--out", r],
+            "--chains 0 runs nothing",
+        ),
         (&["execute", junk.to_str().unwrap()], "not a plan"),
     ];
     for (args, want) in cases {
