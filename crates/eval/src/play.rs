@@ -2,8 +2,9 @@
 //! Parquet writer, with the layout and action bounds in the sidecar.
 //!
 //! Resumable: before an episode's reset (see `PlayGenerator::run_from`), once at least
-//! [`SEGMENT_STEPS`] steps have been recorded since the last save, the steps are saved as a segment under `<out>/partial/`
-//! together with the generator's [`PlayCheckpoint`] (see [`crate::resume`]). A rerun of a
+//! [`SEGMENT_STEPS`] steps have been recorded since the last save, the steps are saved as a
+//! segment under `<out>/partial/` together with the generator's [`PlayCheckpoint`] (see
+//! [`crate::resume`]). A rerun of a
 //! killed or stopped recording feeds the saved segments to the writer and goes on from the
 //! last checkpoint; the folder is then the same, byte for byte, as an uninterrupted run's.
 //! Segments end only with episodes, so episodes much longer than a segment give fewer points
@@ -45,6 +46,13 @@ fn segment_name(i: usize) -> String {
     format!("segment-{i:06}.bin")
 }
 
+/// Keeps `e` for [`record_play`] to return and stops the generator, whose sink error can
+/// only carry `what`.
+fn halt(failure: &mut Option<EvalError>, e: EvalError, what: &str) -> belt_playground::Result<()> {
+    *failure = Some(e);
+    Err(belt_playground::PlaygroundError::Sink(what.into()))
+}
+
 /// What [`record_play`] recorded.
 #[derive(Debug, Clone)]
 pub struct PlayRecording {
@@ -75,7 +83,8 @@ impl Feed {
 /// Record `minutes` of play (simulated time at 30 Hz) with `config` into `out`
 /// (`play.parquet` + `play.json`). `progress(steps_done, steps_total)` is called as it goes;
 /// [`ControlFlow::Break`] stops the recording with [`EvalError::Interrupted`] (its `done`: the
-/// steps saved, which a rerun reads back), keeping the saved segments. A rerun with the same arguments resumes (see the module docs).
+/// steps saved, which a rerun reads back), keeping the saved segments. A rerun with the same
+/// arguments resumes (see the module docs).
 pub fn record_play(
     minutes: f64,
     config: PlayConfig,
@@ -161,10 +170,7 @@ pub fn record_play_segmented(
                         next: next.clone(),
                     };
                     if let Err(e) = partial.save(&segment_name(segments), &segment) {
-                        failure = Some(e);
-                        return Err(belt_playground::PlaygroundError::Sink(
-                            "saving a segment failed".into(),
-                        ));
+                        return halt(&mut failure, e, "saving a segment failed");
                     }
                     segments += 1;
                     saved = next.emitted;
@@ -178,10 +184,7 @@ pub fn record_play_segmented(
             action: step.action.to_array().map(|v| v as f32),
         };
         if let Err(e) = feed.push(&row) {
-            failure = Some(e);
-            return Err(belt_playground::PlaygroundError::Sink(
-                "the play-data writer failed".into(),
-            ));
+            return halt(&mut failure, e, "the play-data writer failed");
         }
         rows.push(row);
         done += 1;
@@ -189,8 +192,7 @@ pub fn record_play_segmented(
             && progress(done, total).is_break()
             && done < total
         {
-            failure = Some(interrupted(saved));
-            return Err(belt_playground::PlaygroundError::Sink("stopped".into()));
+            return halt(&mut failure, interrupted(saved), "stopped");
         }
         Ok(())
     });

@@ -332,8 +332,8 @@ impl PlayGenerator {
     }
 
     /// Runs `total_steps` control steps of play from the start of the seed's stream, handing
-    /// each to `sink` in order, and returns the stream's statistics. An error from the sink stops the run and is returned; an
-    /// unstable simulation ends the current episode only.
+    /// each to `sink` in order, and returns the stream's statistics. An error from the sink
+    /// stops the run and is returned; an unstable simulation ends the current episode only.
     pub fn run(
         &mut self,
         total_steps: u64,
