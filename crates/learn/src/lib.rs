@@ -37,7 +37,7 @@ pub use dynamics::{
 pub use error::{LearnError, Result};
 pub use model::{Arch, ModelDims};
 pub use policy::{Actor, Policy, Scratch};
-pub use relabel::{Window, WindowSampler, split_episodes};
+pub use relabel::{GoalMix, GoalMixer, Window, WindowSampler, split_episodes};
 pub use tdc::{
     Tdc, TdcCheckReport, TdcCheckpointConfig, TdcConfig, TdcDims, TdcTrainReport, tdc_check,
     train_tdc,

@@ -4,6 +4,9 @@
 //! `window_min..=window_max`, then its start uniformly over every position of the selected
 //! episodes where a window of that length fits, so each step of the stream is equally likely
 //! to start a window.
+//!
+//! [`GoalMix`] optionally gives a share of the goals other objects' states (not in Learning
+//! from Play): see its documentation.
 
 use std::ops::Range;
 
@@ -11,6 +14,8 @@ use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
+
+use serde::{Deserialize, Serialize};
 
 use crate::error::{LearnError, Result};
 
@@ -142,6 +147,143 @@ impl WindowSampler {
     fn placeable_len(&self, len: usize) -> usize {
         // window_max is capped at the longest episode, so every length in range fits.
         len.clamp(self.window_min, self.window_max)
+    }
+
+    /// Draws one row uniformly over every row of the sampler's episodes (including those too
+    /// short to hold a window).
+    pub fn sample_row(&self, rng: &mut impl Rng) -> usize {
+        let total: usize = self.episodes.iter().map(|e| e.len()).sum();
+        let mut k = rng.random_range(0..total.max(1));
+        for e in &self.episodes {
+            if k < e.len() {
+                return e.start + k;
+            }
+            k -= e.len();
+        }
+        // Unreachable: the sampler was built so its longest episode holds a window.
+        self.episodes.first().map_or(0, |e| e.start)
+    }
+}
+
+/// Goals that also differ in objects the window left alone (a training option, not in
+/// Learning from Play).
+///
+/// A relabeled goal is the window's last state, so apart from the object the window moved it
+/// equals the window's start. A planner's goals do not: a goal drawn from other rollouts also
+/// differs in objects that the policy should leave for later edges. With this option, a share
+/// `probability` of the windows get a goal in which every object that did not change over the
+/// window (every entry of it by less than `unchanged_below`, in the data's units) takes its
+/// state from a row drawn uniformly from the same split's episodes. The actions to learn stay
+/// the window's: act on the change the window made while the goal differs elsewhere too.
+/// Entries that belong to no object (e.g. the arm's) are never replaced.
+///
+/// ```toml
+/// [goal_mix]
+/// probability = 0.5
+/// objects = [["drawer_opening"], ["button_depth.red", "light.red"]]
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalMix {
+    /// Share of the windows whose goal is mixed, in `[0, 1]`.
+    pub probability: f64,
+    /// An object is unchanged over a window when each of its entries changes by less than
+    /// this (in the data's units, before normalisation).
+    #[serde(default = "default_unchanged_below")]
+    pub unchanged_below: f32,
+    /// The objects, each a list of state field names that are replaced together (e.g. a
+    /// button with its light, a block's position with its orientation).
+    pub objects: Vec<Vec<String>>,
+}
+
+fn default_unchanged_below() -> f32 {
+    0.01
+}
+
+impl GoalMix {
+    /// The option with its field names resolved against the data's state fields `names`;
+    /// an unknown name, an empty object, a field in two objects, or a probability or
+    /// threshold out of range is refused, naming what is accepted.
+    pub fn resolve(&self, names: &[String]) -> Result<GoalMixer> {
+        let bad = |m: String| Err(LearnError::Config(format!("goal_mix: {m}")));
+        if !(0.0..=1.0).contains(&self.probability) {
+            return bad(format!(
+                "probability must be a share of the windows in [0, 1], got {}",
+                self.probability
+            ));
+        }
+        if !(self.unchanged_below.is_finite() && self.unchanged_below > 0.0) {
+            return bad(format!(
+                "unchanged_below must be a positive change in the data's units, got {}",
+                self.unchanged_below
+            ));
+        }
+        if self.objects.is_empty() {
+            return bad("objects is empty: list each object's state fields, e.g. \
+                 [[\"drawer_opening\"], [\"button_depth.red\", \"light.red\"]]"
+                .into());
+        }
+        let mut owner: Vec<Option<usize>> = vec![None; names.len()];
+        let mut objects = Vec::with_capacity(self.objects.len());
+        for (o, fields) in self.objects.iter().enumerate() {
+            if fields.is_empty() {
+                return bad(format!("object {o} names no state field"));
+            }
+            let mut idx = Vec::with_capacity(fields.len());
+            for f in fields {
+                let Some(i) = names.iter().position(|n| n == f) else {
+                    return bad(format!(
+                        "field `{f}` is not in the data's state layout (fields: {})",
+                        names.join(", ")
+                    ));
+                };
+                if let Some(prev) = owner[i] {
+                    return bad(format!(
+                        "field `{f}` is in object {prev} and object {o}; each field belongs to \
+                         at most one object"
+                    ));
+                }
+                owner[i] = Some(o);
+                idx.push(i);
+            }
+            objects.push(idx);
+        }
+        Ok(GoalMixer {
+            probability: self.probability,
+            unchanged_below: self.unchanged_below,
+            objects,
+        })
+    }
+}
+
+/// A [`GoalMix`] resolved to state indices.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GoalMixer {
+    probability: f64,
+    unchanged_below: f32,
+    objects: Vec<Vec<usize>>,
+}
+
+impl GoalMixer {
+    /// Gives `goal` (the window's last state; `start` is its first) the state in `donor` of
+    /// every object that is unchanged between `start` and `goal`. Whether a window is mixed
+    /// at all is [`GoalMixer::draw`]'s.
+    pub fn mix(&self, start: &[f32], donor: &[f32], goal: &mut [f32]) {
+        for obj in &self.objects {
+            let unchanged = obj
+                .iter()
+                .all(|&i| (goal[i] - start[i]).abs() < self.unchanged_below);
+            if unchanged {
+                for &i in obj {
+                    goal[i] = donor[i];
+                }
+            }
+        }
+    }
+
+    /// Whether this window's goal is mixed: one draw from `rng`.
+    pub fn draw(&self, rng: &mut impl Rng) -> bool {
+        rng.random::<f64>() < self.probability
     }
 }
 

@@ -24,7 +24,7 @@ use crate::checkpoint::{
 use crate::data::PlayData;
 use crate::error::{LearnError, Result, io_err};
 use crate::model::{Arch, Batch, KlTerm, Model, ModelDims, Source};
-use crate::relabel::{Window, WindowSampler, split_episodes};
+use crate::relabel::{GoalMix, GoalMixer, Window, WindowSampler, split_episodes};
 
 /// Training configuration (serde, TOML/JSON friendly; every field has a default).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,6 +82,11 @@ pub struct TrainConfig {
     /// Learning from Play; the validation loss is computed the same way. 0 (the default):
     /// every plan from the recogniser.
     pub prior_fraction: f64,
+    /// Goals that also differ in objects the window left alone, for a share of the windows
+    /// (see [`GoalMix`]; not in Learning from Play). `None` (the default): every goal is the
+    /// window's last state.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub goal_mix: Option<GoalMix>,
     /// Shortest relabeled window.
     pub window_min: usize,
     /// Longest relabeled window.
@@ -161,6 +166,7 @@ impl Default for TrainConfig {
             kl_balance: None,
             free_nats: 0.0,
             prior_fraction: 0.0,
+            goal_mix: None,
             window_min: 32,
             window_max: 64,
             batch: 64,
@@ -735,11 +741,20 @@ struct Batcher<'a> {
     goal_offset: Option<&'a [f32]>,
     /// The pairs of [`ModelDims::offsets`] and the spread, when there are any.
     offsets: Option<(&'a [[usize; 2]], &'a [f32])>,
+    /// [`TrainConfig::goal_mix`], resolved.
+    goal_mix: Option<&'a GoalMixer>,
     device: &'a Device,
 }
 
 impl Batcher<'_> {
-    fn build(&self, windows: &[Window], rng: &mut ChaCha8Rng) -> Result<Batch> {
+    /// The batch of `windows`, drawn from `sampler` (whose episodes also give the donor rows
+    /// of a mixed goal).
+    fn build(
+        &self,
+        windows: &[Window],
+        sampler: &WindowSampler,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Batch> {
         let (s, a) = (self.data.state_dim(), self.data.action_dim());
         let n = windows.len() * self.steps_per_window;
         let mut x = Vec::with_capacity(n * s);
@@ -752,9 +767,22 @@ impl Batcher<'_> {
         let k = self.offsets.map_or(0, |(p, _)| p.len());
         let mut rel = Vec::with_capacity(n * k);
         let mut goal = Vec::with_capacity(s);
+        // The goal state of each window, in the data's units (mixed where the option says).
+        let mut goals = Vec::with_capacity(windows.len() * s);
+        for w in windows {
+            let at = goals.len();
+            goals.extend_from_slice(self.data.state(w.goal_row()));
+            if let Some(m) = self.goal_mix
+                && m.draw(rng)
+            {
+                let donor = self.data.state(sampler.sample_row(rng));
+                m.mix(self.data.state(w.start), donor, &mut goals[at..]);
+            }
+        }
         for (b, w) in windows.iter().enumerate() {
+            let goal_row = &goals[b * s..(b + 1) * s];
             goal.clear();
-            self.norm.apply(self.data.state(w.goal_row()), &mut goal);
+            self.norm.apply(goal_row, &mut goal);
             for _ in 0..self.steps_per_window {
                 // The goal row's own action says nothing about reaching the goal: a chunk ends
                 // before it.
@@ -771,7 +799,6 @@ impl Batcher<'_> {
                     push_delta(self.data.state(r), self.data.state(prev), ds, &mut dx);
                 }
                 if let Some(ds) = self.goal_offset {
-                    let goal_row = self.data.state(w.goal_row());
                     push_delta(goal_row, self.data.state(r), ds, &mut dg);
                 }
                 if let Some((pairs, ds)) = self.offsets {
@@ -822,7 +849,7 @@ impl Batcher<'_> {
                     wv[at..at + c].copy_from_slice(&tmp);
                 }
                 self.norm.apply(self.data.state(w.start), &mut prior);
-                self.norm.apply(self.data.state(w.goal_row()), &mut prior);
+                self.norm.apply(&goals[b * s..(b + 1) * s], &mut prior);
             }
             let eps: Vec<f32> = (0..bsz * self.latent)
                 .map(|_| rng.sample(StandardNormal))
@@ -953,6 +980,10 @@ pub fn train_on_data(
     }
     let dims = cfg.dims(&meta.layout.names, a)?;
     dims.validate()?;
+    let goal_mix = match &cfg.goal_mix {
+        Some(m) => Some(m.resolve(&meta.layout.names)?),
+        None => None,
+    };
     let scale = ActionScale {
         low: cfg
             .action_low
@@ -1079,6 +1110,7 @@ pub fn train_on_data(
             .as_deref()
             .filter(|_| !dims.offsets.is_empty())
             .map(|ds| (&dims.offsets[..], ds)),
+        goal_mix: goal_mix.as_ref(),
         device: &device,
     };
     let val_batches: Vec<Batch> = match &val_sampler {
@@ -1087,7 +1119,7 @@ pub fn train_on_data(
             (0..cfg.val_batches)
                 .map(|_| {
                     let w = vs.sample_batch(cfg.batch, &mut rng);
-                    batcher.build(&w, &mut rng)
+                    batcher.build(&w, vs, &mut rng)
                 })
                 .collect::<Result<_>>()?
         }
@@ -1136,7 +1168,7 @@ pub fn train_on_data(
     while step < cfg.steps {
         let mut rng = step_rng(cfg.seed, step);
         let windows = train_sampler.sample_batch(cfg.batch, &mut rng);
-        let batch = batcher.build(&windows, &mut rng)?;
+        let batch = batcher.build(&windows, &train_sampler, &mut rng)?;
         let loss = model.loss(&batch, cfg.kl_term())?;
         let mut value = loss.total.to_scalar::<f32>()?;
         if cfg.debug_nan_at_step == Some(step + 1) {
@@ -1572,6 +1604,152 @@ mod tests {
             };
             assert!(cfg.validate().is_ok(), "{f}");
         }
+    }
+
+    /// With `goal_mix`, a mixed goal takes every unchanged object's state from a row of the
+    /// sampler's episodes and keeps the window's own value of every other entry; with
+    /// probability 0, or without the option, the goal is the window's last state.
+    #[test]
+    fn a_mixed_goal_takes_unchanged_objects_from_a_donor_row() {
+        use crate::data::{LayoutInfo, PlayMeta, PlayWriter};
+        let tmp = tempfile::tempdir().unwrap();
+        let names: Vec<String> = ["lamp", "arm", "door"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let meta = PlayMeta {
+            layout: LayoutInfo {
+                version: 1,
+                hash: "0000000000000001".into(),
+                names: names.clone(),
+            },
+            action_low: vec![-1.0],
+            action_high: vec![1.0],
+            env_version: "test".into(),
+            seed: 0,
+            control_hz: 30.0,
+            generator: None,
+        };
+        // Episode e: the lamp stays at 10 + e, the arm moves every step, the door moves in
+        // the episode's second half only.
+        let mut w = PlayWriter::create(tmp.path(), meta).unwrap();
+        for e in 0..6 {
+            w.begin_episode();
+            for t in 0..40 {
+                let door = if t < 20 { 0.0 } else { (t - 20) as f32 };
+                w.push_step(&[10.0 + e as f32, t as f32, door], &[0.0])
+                    .unwrap();
+            }
+        }
+        w.finish().unwrap();
+        let data = PlayData::load(tmp.path()).unwrap();
+        let norm = Normalizer::new(vec![0.0; 3], vec![1.0; 3]);
+        let scale = ActionScale {
+            low: vec![-1.0],
+            high: vec![1.0],
+        };
+        let eps: Vec<_> = data.episodes.clone();
+        let sampler = WindowSampler::new(eps, 8, 12).unwrap();
+        let goals = |mix: Option<&GoalMixer>, seed: u64| {
+            let batcher = Batcher {
+                data: &data,
+                norm: &norm,
+                scale: &scale,
+                arch: Arch::Gcbc,
+                latent: 0,
+                steps_per_window: 1,
+                chunk: 1,
+                history: None,
+                goal_offset: None,
+                offsets: None,
+                goal_mix: mix,
+                device: &Device::Cpu,
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let windows = sampler.sample_batch(256, &mut rng);
+            let batch = batcher.build(&windows, &sampler, &mut rng).unwrap();
+            let g = batch.g.to_vec2::<f32>().unwrap();
+            (windows, g)
+        };
+        let cfg = |p: f64| GoalMix {
+            probability: p,
+            unchanged_below: 0.01,
+            objects: vec![vec!["lamp".into()], vec!["door".into()]],
+        };
+        let own = |w: &Window| data.state(w.goal_row()).to_vec();
+        for mix in [None, Some(cfg(0.0).resolve(&names).unwrap())] {
+            let (windows, g) = goals(mix.as_ref(), 4);
+            assert!(windows.iter().zip(&g).all(|(w, g)| *g == own(w)));
+        }
+        let all = cfg(1.0).resolve(&names).unwrap();
+        let (windows, g) = goals(Some(&all), 4);
+        let mut foreign_lamps = 0;
+        for (w, g) in windows.iter().zip(&g) {
+            let own = own(w);
+            // The arm is no object: never replaced.
+            assert_eq!(g[1], own[1]);
+            // The lamp never changes within a window, so it is a donor row's: some episode's.
+            assert!((10.0..16.0).contains(&g[0]) && g[0].fract() == 0.0, "{g:?}");
+            foreign_lamps += usize::from(g[0] != own[0]);
+            let door_moved = (own[2] - data.state(w.start)[2]).abs() >= 0.01;
+            if door_moved {
+                assert_eq!(g[2], own[2], "a door that moved keeps its goal");
+            }
+        }
+        // Five donor episodes in six are another's.
+        assert!((150..=240).contains(&foreign_lamps), "{foreign_lamps}");
+        let half = cfg(0.5).resolve(&names).unwrap();
+        let (windows, g) = goals(Some(&half), 5);
+        let mixed = windows
+            .iter()
+            .zip(&g)
+            .filter(|(w, g)| **g != own(w))
+            .count();
+        assert!((80..=160).contains(&mixed), "{mixed}");
+    }
+
+    /// The objects are resolved by field name; unknown names, a field in two objects, an
+    /// empty object and out-of-range settings are refused, naming what is accepted.
+    #[test]
+    fn goal_mix_settings_are_checked() {
+        let names: Vec<String> = ["a", "b"].iter().map(|s| s.to_string()).collect();
+        let mix = |p: f64, below: f32, objects: &[&[&str]]| GoalMix {
+            probability: p,
+            unchanged_below: below,
+            objects: objects
+                .iter()
+                .map(|o| o.iter().map(|f| f.to_string()).collect())
+                .collect(),
+        };
+        let err = |m: GoalMix| m.resolve(&names).unwrap_err().to_string();
+        assert!(mix(0.5, 0.01, &[&["a", "b"]]).resolve(&names).is_ok());
+        let e = err(mix(0.5, 0.01, &[&["c"]]));
+        assert!(
+            e.contains("`c` is not in") && e.contains("fields: a, b"),
+            "{e}"
+        );
+        let e = err(mix(0.5, 0.01, &[&["a"], &["b", "a"]]));
+        assert!(e.contains("`a` is in object 0 and object 1"), "{e}");
+        let e = err(mix(0.5, 0.01, &[&[]]));
+        assert!(e.contains("object 0 names no state field"), "{e}");
+        let e = err(mix(0.5, 0.01, &[]));
+        assert!(e.contains("objects is empty"), "{e}");
+        let e = err(mix(1.5, 0.01, &[&["a"]]));
+        assert!(
+            e.contains("probability must be") && e.contains("1.5"),
+            "{e}"
+        );
+        let e = err(mix(0.5, 0.0, &[&["a"]]));
+        assert!(
+            e.contains("unchanged_below must be a positive change"),
+            "{e}"
+        );
+        // In a TOML configuration, with the threshold's default.
+        let cfg: TrainConfig = toml::from_str(
+            "arch = \"gcbc\"\n[goal_mix]\nprobability = 0.25\nobjects = [[\"a\"]]\n",
+        )
+        .unwrap();
+        assert_eq!(cfg.goal_mix, Some(mix(0.25, 0.01, &[&["a"]])));
     }
 
     /// Offsets are resolved by field name; a name the layout lacks, or a pair naming one entry

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# A candidate GCBC with `goal_mix` (scripts/exp/gcbc-goalmix.toml: half the training goals get
+# other objects' states) made by the shipped GCBC's recipe in scripts/make-models.sh (round 0,
+# two corrective rounds of 20,000 episodes, 80,000 steps, the second phase), and from its D_pi
+# the models BELT-task plans with: TDC, task model, goal bank. Everything goes to out/gm; the
+# shipped models are not touched. ~80 min on 2 cores (docs/results.md, 2026-12-22 fourth
+# session). Like make-models.sh, a rerun resumes an interrupted step and skips finished ones.
+# Then, e.g.:
+#   cargo run --release -p belt-eval --example edge_fit -- --chains 100 --edges 30 --policy out/gm/policy-gcbc
+#   belt eval --methods belt-task:tdc64,belt-task:uniform --chains 100 --seed 1 --policy out/gm/policy-gcbc \
+#     --tdc out/gm/train-tdc/tdc --task-model out/gm/train-task-model/task-model --goals out/gm/goals.json --out out/gm/chain4.jsonl
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+BELT=${BELT:-./target/release/belt}
+o=out/gm
+cfg=scripts/exp/gcbc-goalmix.toml
+train_gcbc() { # config data out [extra flags]
+  "$BELT" train policy --arch gcbc --config "$1" --data "$2" --out "$3" --seed 0 "${@:4}"
+}
+[ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play
+train_gcbc "$cfg" out/play "$o/train-gcbc-r0"
+data=out/play
+gcbc=$o/train-gcbc-r0
+for r in 1 2; do
+  if [ ! -f "$o/corrections-$r/play.json" ]; then
+    "$BELT" corrections --policy "$gcbc/policy" --episodes 20000 --seed "$r" --out "$o/corrections-$r"
+  fi
+  data="$data,$o/corrections-$r"
+  gcbc="$o/train-gcbc-r$r"
+  train_gcbc "$cfg" "$data" "$gcbc"
+done
+if [ ! -d "$o/train-gcbc" ]; then
+  cp -r "$gcbc" "$o/train-gcbc.partial"
+  mv "$o/train-gcbc.partial" "$o/train-gcbc"
+fi
+train_gcbc "$cfg" "$data" "$o/train-gcbc" --steps 80000
+train_gcbc scripts/exp/gcbc-goalmix-phase2.toml "$data" "$o/train-gcbc-phase2"
+rm -rf "$o/policy-gcbc"
+cp -r "$o/train-gcbc-phase2/policy" "$o/policy-gcbc"
+"$BELT" policy configure --model "$o/policy-gcbc" --noise-scale 0.25
+if [ ! -f "$o/rollouts/rollouts.json" ]; then
+  "$BELT" rollouts --policy "$o/policy-gcbc" --play out/play --count 20000 --seed 0 --out "$o/rollouts"
+fi
+"$BELT" train tdc --data "out/play,$o/rollouts" --out "$o/train-tdc" --seed 0
+"$BELT" train task-model --config models/train-task-model.toml --data "$o/rollouts" --out "$o/train-task-model" --seed 0
+"$BELT" goals --data "$o/rollouts" --count 2500 --seed 0 --out "$o/goals.json"
