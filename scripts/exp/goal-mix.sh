@@ -5,13 +5,18 @@
 # the models BELT-task plans with: TDC, task model, goal bank. Everything goes to out/gm; the
 # shipped models are not touched. ~80 min on 2 cores (docs/results.md, 2026-12-22 fourth
 # session). Like make-models.sh, a rerun resumes an interrupted step and skips finished ones.
-# Then, e.g.:
+# Then, e.g. (edge_fit keeps the shipped goal bank and task model, so its edges are the same
+# as for the shipped GCBC; only the policy differs):
 #   cargo run --release -p belt-eval --example edge_fit -- --chains 100 --edges 30 --policy out/gm/policy-gcbc
 #   belt eval --methods belt-task:tdc64,belt-task:uniform --chains 100 --seed 1 --policy out/gm/policy-gcbc \
 #     --tdc out/gm/train-tdc/tdc --task-model out/gm/train-task-model/task-model --goals out/gm/goals.json --out out/gm/chain4.jsonl
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-BELT=${BELT:-./target/release/belt}
+# BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
+if [ -z "${BELT:-}" ]; then
+  BELT=./target/release/belt
+  cargo build --release -p belt
+fi
 o=out/gm
 cfg=scripts/exp/gcbc-goalmix.toml
 train_gcbc() { # config data out [extra flags]

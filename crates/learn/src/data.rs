@@ -551,6 +551,12 @@ impl PlayData {
         &self.states[row * s..(row + 1) * s]
     }
 
+    /// The states of consecutive rows, one after the other (`rows.len() * state_dim` entries).
+    pub fn states_of(&self, rows: Range<usize>) -> &[f32] {
+        let s = self.state_dim();
+        &self.states[rows.start * s..rows.end * s]
+    }
+
     /// The action of one row.
     pub fn action(&self, row: usize) -> &[f32] {
         let a = self.action_dim();

@@ -172,10 +172,14 @@ impl WindowSampler {
 /// equals the window's start. A planner's goals do not: a goal drawn from other rollouts also
 /// differs in objects that the policy should leave for later edges. With this option, a share
 /// `probability` of the windows get a goal in which every object that did not change over the
-/// window (every entry of it by less than `unchanged_below`, in the data's units) takes its
-/// state from a row drawn uniformly from the same split's episodes. The actions to learn stay
+/// window (no entry of it, in any row, further than `unchanged_below` from the window's first
+/// row, in the data's units) takes its state from a row drawn uniformly from the same split's
+/// episodes. The actions to learn stay
 /// the window's: act on the change the window made while the goal differs elsewhere too.
-/// Entries that belong to no object (e.g. the arm's) are never replaced.
+/// Entries that belong to no object (e.g. the arm's) are never replaced. Validation batches
+/// are mixed the same way, so a run's validation loss is comparable with runs of the same
+/// `goal_mix` only. The mixing draws from a stream of its own: a run with the option samples
+/// the same windows, time steps and noise as one without.
 ///
 /// ```toml
 /// [goal_mix]
@@ -238,9 +242,13 @@ impl GoalMix {
                     ));
                 };
                 if let Some(prev) = owner[i] {
+                    let wher = if prev == o {
+                        format!("twice in object {o}")
+                    } else {
+                        format!("in object {prev} and object {o}")
+                    };
                     return bad(format!(
-                        "field `{f}` is in object {prev} and object {o}; each field belongs to \
-                         at most one object"
+                        "field `{f}` is {wher}; each field belongs to at most one object"
                     ));
                 }
                 owner[i] = Some(o);
@@ -265,14 +273,21 @@ pub struct GoalMixer {
 }
 
 impl GoalMixer {
-    /// Gives `goal` (the window's last state; `start` is its first) the state in `donor` of
-    /// every object that is unchanged between `start` and `goal`. Whether a window is mixed
-    /// at all is [`GoalMixer::draw`]'s.
-    pub fn mix(&self, start: &[f32], donor: &[f32], goal: &mut [f32]) {
+    /// Gives `goal` the state in `donor` of every object that stays unchanged over `window`
+    /// (its states one after the other, first row to goal row): each of its entries within
+    /// `unchanged_below` of the first row's value in every row, so an object moved and put
+    /// back within the window keeps its goal. Whether a window is mixed at all is
+    /// [`GoalMixer::draw`]'s.
+    pub fn mix(&self, window: &[f32], donor: &[f32], goal: &mut [f32]) {
+        let s = goal.len();
+        let Some(first) = window.get(..s) else {
+            return;
+        };
         for obj in &self.objects {
-            let unchanged = obj
-                .iter()
-                .all(|&i| (goal[i] - start[i]).abs() < self.unchanged_below);
+            let unchanged = window.chunks_exact(s).all(|row| {
+                obj.iter()
+                    .all(|&i| (row[i] - first[i]).abs() < self.unchanged_below)
+            });
             if unchanged {
                 for &i in obj {
                     goal[i] = donor[i];
@@ -281,9 +296,9 @@ impl GoalMixer {
         }
     }
 
-    /// Whether this window's goal is mixed: one draw from `rng`.
+    /// Whether this window's goal is mixed: one draw from `rng`, none at probability 0.
     pub fn draw(&self, rng: &mut impl Rng) -> bool {
-        rng.random::<f64>() < self.probability
+        self.probability > 0.0 && rng.random::<f64>() < self.probability
     }
 }
 

@@ -376,6 +376,8 @@ const HISTORY_DROPOUT: f32 = 0.05;
 const CSV_HEADER: &str = "step,train_loss,train_nll,train_kl,val_loss,elapsed_s";
 const KEEP_CHECKPOINTS: usize = 2;
 const VAL_SALT: u64 = 0x7a1d_a7e0_0000_0002;
+// The stream of `goal_mix`'s draws, apart from the batch's own.
+const MIX_SALT: u64 = 0x90a1_3113_0000_0003;
 
 /// State normalisation fitted on the training episodes.
 #[derive(Clone, Debug)]
@@ -748,12 +750,13 @@ struct Batcher<'a> {
 
 impl Batcher<'_> {
     /// The batch of `windows`, drawn from `sampler` (whose episodes also give the donor rows
-    /// of a mixed goal).
+    /// of a mixed goal, drawn from `mix_rng`).
     fn build(
         &self,
         windows: &[Window],
         sampler: &WindowSampler,
         rng: &mut ChaCha8Rng,
+        mix_rng: &mut ChaCha8Rng,
     ) -> Result<Batch> {
         let (s, a) = (self.data.state_dim(), self.data.action_dim());
         let n = windows.len() * self.steps_per_window;
@@ -773,10 +776,11 @@ impl Batcher<'_> {
             let at = goals.len();
             goals.extend_from_slice(self.data.state(w.goal_row()));
             if let Some(m) = self.goal_mix
-                && m.draw(rng)
+                && m.draw(mix_rng)
             {
-                let donor = self.data.state(sampler.sample_row(rng));
-                m.mix(self.data.state(w.start), donor, &mut goals[at..]);
+                let donor = self.data.state(sampler.sample_row(mix_rng));
+                let window = self.data.states_of(w.start..w.goal_row() + 1);
+                m.mix(window, donor, &mut goals[at..]);
             }
         }
         for (b, w) in windows.iter().enumerate() {
@@ -1116,10 +1120,11 @@ pub fn train_on_data(
     let val_batches: Vec<Batch> = match &val_sampler {
         Some(vs) => {
             let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ VAL_SALT);
+            let mut mix_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ VAL_SALT ^ MIX_SALT);
             (0..cfg.val_batches)
                 .map(|_| {
                     let w = vs.sample_batch(cfg.batch, &mut rng);
-                    batcher.build(&w, vs, &mut rng)
+                    batcher.build(&w, vs, &mut rng, &mut mix_rng)
                 })
                 .collect::<Result<_>>()?
         }
@@ -1168,7 +1173,8 @@ pub fn train_on_data(
     while step < cfg.steps {
         let mut rng = step_rng(cfg.seed, step);
         let windows = train_sampler.sample_batch(cfg.batch, &mut rng);
-        let batch = batcher.build(&windows, &train_sampler, &mut rng)?;
+        let mut mix_rng = step_rng(cfg.seed ^ MIX_SALT, step);
+        let batch = batcher.build(&windows, &train_sampler, &mut rng, &mut mix_rng)?;
         let loss = model.loss(&batch, cfg.kl_term())?;
         let mut value = loss.total.to_scalar::<f32>()?;
         if cfg.debug_nan_at_step == Some(step + 1) {
@@ -1606,14 +1612,16 @@ mod tests {
         }
     }
 
-    /// With `goal_mix`, a mixed goal takes every unchanged object's state from a row of the
-    /// sampler's episodes and keeps the window's own value of every other entry; with
-    /// probability 0, or without the option, the goal is the window's last state.
+    /// With `goal_mix`, a mixed goal takes every object that stayed unchanged over the window
+    /// from a row of the donor sampler's episodes and keeps the window's own value of every
+    /// other entry; the decoder's goal, its goal offset and the plan proposal's goal are the
+    /// same mixed goal; the option leaves the rest of the batch as it was; with probability
+    /// 0, or without the option, the goal is the window's last state.
     #[test]
     fn a_mixed_goal_takes_unchanged_objects_from_a_donor_row() {
         use crate::data::{LayoutInfo, PlayMeta, PlayWriter};
         let tmp = tempfile::tempdir().unwrap();
-        let names: Vec<String> = ["lamp", "arm", "door"]
+        let names: Vec<String> = ["lamp", "arm", "door", "blip"]
             .iter()
             .map(|s| s.to_string())
             .collect();
@@ -1630,82 +1638,125 @@ mod tests {
             control_hz: 30.0,
             generator: None,
         };
-        // Episode e: the lamp stays at 10 + e, the arm moves every step, the door moves in
-        // the episode's second half only.
+        // Episode e: the lamp stays at 10 + e; the arm moves every step; the door moves in
+        // the episode's second half only; the blip is e, and e + 0.5 at steps 25..28 only
+        // (moved and put back).
         let mut w = PlayWriter::create(tmp.path(), meta).unwrap();
         for e in 0..6 {
             w.begin_episode();
             for t in 0..40 {
                 let door = if t < 20 { 0.0 } else { (t - 20) as f32 };
-                w.push_step(&[10.0 + e as f32, t as f32, door], &[0.0])
+                let blip = e as f32 + if (25..28).contains(&t) { 0.5 } else { 0.0 };
+                w.push_step(&[10.0 + e as f32, t as f32, door, blip], &[0.0])
                     .unwrap();
             }
         }
         w.finish().unwrap();
         let data = PlayData::load(tmp.path()).unwrap();
-        let norm = Normalizer::new(vec![0.0; 3], vec![1.0; 3]);
+        let norm = Normalizer::new(vec![0.0; 4], vec![1.0; 4]);
         let scale = ActionScale {
             low: vec![-1.0],
             high: vec![1.0],
         };
-        let eps: Vec<_> = data.episodes.clone();
-        let sampler = WindowSampler::new(eps, 8, 12).unwrap();
-        let goals = |mix: Option<&GoalMixer>, seed: u64| {
+        // Windows from episodes 0-2, donors from episodes 3-5.
+        let windows_from = WindowSampler::new(data.episodes[..3].to_vec(), 8, 12).unwrap();
+        let donors = WindowSampler::new(data.episodes[3..].to_vec(), 8, 12).unwrap();
+        let spread = vec![1000.0; 4];
+        let build = |mix: Option<&GoalMixer>, arch: Arch, seed: u64| {
             let batcher = Batcher {
                 data: &data,
                 norm: &norm,
                 scale: &scale,
-                arch: Arch::Gcbc,
-                latent: 0,
-                steps_per_window: 1,
+                arch,
+                latent: if arch == Arch::Lmp { 2 } else { 0 },
+                steps_per_window: 2,
                 chunk: 1,
                 history: None,
-                goal_offset: None,
+                goal_offset: Some(&spread),
                 offsets: None,
                 goal_mix: mix,
                 device: &Device::Cpu,
             };
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let windows = sampler.sample_batch(256, &mut rng);
-            let batch = batcher.build(&windows, &sampler, &mut rng).unwrap();
-            let g = batch.g.to_vec2::<f32>().unwrap();
-            (windows, g)
+            let mut mix_rng = ChaCha8Rng::seed_from_u64(seed + 100);
+            let windows = windows_from.sample_batch(256, &mut rng);
+            let batch = batcher
+                .build(&windows, &donors, &mut rng, &mut mix_rng)
+                .unwrap();
+            (windows, batch)
         };
+        let rows = |t: &Tensor| t.to_vec2::<f32>().unwrap();
         let cfg = |p: f64| GoalMix {
             probability: p,
             unchanged_below: 0.01,
-            objects: vec![vec!["lamp".into()], vec!["door".into()]],
+            objects: vec![
+                vec!["lamp".into()],
+                vec!["door".into()],
+                vec!["blip".into()],
+            ],
         };
         let own = |w: &Window| data.state(w.goal_row()).to_vec();
+        let (_, plain) = build(None, Arch::Gcbc, 4);
         for mix in [None, Some(cfg(0.0).resolve(&names).unwrap())] {
-            let (windows, g) = goals(mix.as_ref(), 4);
-            assert!(windows.iter().zip(&g).all(|(w, g)| *g == own(w)));
+            let (windows, batch) = build(mix.as_ref(), Arch::Gcbc, 4);
+            let g = rows(&batch.g);
+            assert!(windows.iter().enumerate().all(|(b, w)| g[2 * b] == own(w)));
         }
         let all = cfg(1.0).resolve(&names).unwrap();
-        let (windows, g) = goals(Some(&all), 4);
-        let mut foreign_lamps = 0;
-        for (w, g) in windows.iter().zip(&g) {
-            let own = own(w);
-            // The arm is no object: never replaced.
-            assert_eq!(g[1], own[1]);
-            // The lamp never changes within a window, so it is a donor row's: some episode's.
-            assert!((10.0..16.0).contains(&g[0]) && g[0].fract() == 0.0, "{g:?}");
-            foreign_lamps += usize::from(g[0] != own[0]);
-            let door_moved = (own[2] - data.state(w.start)[2]).abs() >= 0.01;
+        let (windows, batch) = build(Some(&all), Arch::Lmp, 4);
+        // The option draws from its own stream: the windows, time steps and actions are those
+        // of the run without it.
+        assert_eq!(rows(&batch.x), rows(&plain.x));
+        assert_eq!(rows(&batch.a), rows(&plain.a));
+        let (g, x, dg) = (rows(&batch.g), rows(&batch.x), rows(&batch.dg.unwrap()));
+        let prior = rows(&batch.prior_in.unwrap());
+        let mut door_replaced = 0;
+        for (b, w) in windows.iter().enumerate() {
+            let (own, gb) = (own(w), &g[2 * b]);
+            for k in [2 * b, 2 * b + 1] {
+                assert_eq!(&g[k], gb, "one goal per window");
+                for i in 0..4 {
+                    let want = (gb[i] - x[k][i]) / 1000.0;
+                    assert!(
+                        (dg[k][i] - want).abs() < 1e-6,
+                        "goal offset of the mixed goal"
+                    );
+                }
+            }
+            assert_eq!(
+                &prior[b][4..],
+                &gb[..],
+                "the plan proposal sees the mixed goal"
+            );
+            // The arm is no object: never replaced. The lamp never changes: always a donor's.
+            assert_eq!(gb[1], own[1]);
+            assert!([13.0, 14.0, 15.0].contains(&gb[0]), "{gb:?}");
+            let first = data.state(w.start);
+            let door_moved = (own[2] - first[2]).abs() >= 0.01
+                || (w.start..=w.goal_row()).any(|r| data.state(r)[2] != first[2]);
             if door_moved {
-                assert_eq!(g[2], own[2], "a door that moved keeps its goal");
+                assert_eq!(gb[2], own[2], "a door that moved keeps its goal");
+            } else {
+                door_replaced += usize::from(gb[2] != own[2]);
+            }
+            let t0 = w.start - w.episode_start;
+            let blipped = t0 < 28 && t0 + w.len > 25;
+            if blipped {
+                assert_eq!(gb[3], own[3], "moved and put back is not unchanged: {w:?}");
+            } else {
+                assert!(gb[3] >= 3.0, "an unmoved blip is a donor's: {gb:?}");
             }
         }
-        // Five donor episodes in six are another's.
-        assert!((150..=240).contains(&foreign_lamps), "{foreign_lamps}");
+        assert!(door_replaced > 10, "{door_replaced}");
         let half = cfg(0.5).resolve(&names).unwrap();
-        let (windows, g) = goals(Some(&half), 5);
+        let (windows, batch) = build(Some(&half), Arch::Gcbc, 5);
+        let g = rows(&batch.g);
         let mixed = windows
             .iter()
-            .zip(&g)
-            .filter(|(w, g)| **g != own(w))
+            .enumerate()
+            .filter(|(b, w)| g[2 * b] != own(w))
             .count();
-        assert!((80..=160).contains(&mixed), "{mixed}");
+        assert!((90..=166).contains(&mixed), "{mixed}");
     }
 
     /// The objects are resolved by field name; unknown names, a field in two objects, an
