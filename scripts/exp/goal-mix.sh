@@ -17,8 +17,12 @@ if [ -z "${BELT:-}" ]; then
   BELT=./target/release/belt
   cargo build --release -p belt
 fi
-o=out/gm
-cfg=scripts/exp/gcbc-goalmix.toml
+# VARIANT=busy: the same with windows that moved no object left unmixed
+# (scripts/exp/gcbc-goalmix-busy*.toml), into out/gm-busy.
+suffix=${VARIANT:+-$VARIANT}
+o=out/gm$suffix
+cfg=scripts/exp/gcbc-goalmix$suffix.toml
+phase2=scripts/exp/gcbc-goalmix$suffix-phase2.toml
 train_gcbc() { # config data out [extra flags]
   "$BELT" train policy --arch gcbc --config "$1" --data "$2" --out "$3" --seed 0 "${@:4}"
 }
@@ -39,7 +43,7 @@ if [ ! -d "$o/train-gcbc" ]; then
   mv "$o/train-gcbc.partial" "$o/train-gcbc"
 fi
 train_gcbc "$cfg" "$data" "$o/train-gcbc" --steps 80000
-train_gcbc scripts/exp/gcbc-goalmix-phase2.toml "$data" "$o/train-gcbc-phase2"
+train_gcbc "$phase2" "$data" "$o/train-gcbc-phase2"
 rm -rf "$o/policy-gcbc"
 cp -r "$o/train-gcbc-phase2/policy" "$o/policy-gcbc"
 "$BELT" policy configure --model "$o/policy-gcbc" --noise-scale 0.25

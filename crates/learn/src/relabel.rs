@@ -174,9 +174,10 @@ impl WindowSampler {
 /// `probability` of the windows get a goal in which every object that did not change over the
 /// window (no entry of it, in any row, further than `unchanged_below` from the window's first
 /// row, in the data's units) takes its state from a row drawn uniformly from the same split's
-/// episodes. The actions to learn stay
-/// the window's: act on the change the window made while the goal differs elsewhere too.
-/// Entries that belong to no object (e.g. the arm's) are never replaced. Validation batches
+/// episodes. The actions to learn stay the window's: act on the change the window made while
+/// the goal differs elsewhere too. A window that changed no object (the arm only moved) is
+/// left as it is unless `idle_windows` is set: mixed, it would teach the policy to follow the
+/// goal's arm and pass over every object its goal moves. Entries that belong to no object (e.g. the arm's) are never replaced. Validation batches
 /// are mixed the same way, so a run's validation loss is comparable with runs of the same
 /// `goal_mix` only. The mixing draws from a stream of its own: a run with the option samples
 /// the same windows, time steps and noise as one without.
@@ -195,6 +196,9 @@ pub struct GoalMix {
     /// this (in the data's units, before normalisation).
     #[serde(default = "default_unchanged_below")]
     pub unchanged_below: f32,
+    /// Also mix the windows that changed no object (`false` by default).
+    #[serde(default)]
+    pub idle_windows: bool,
     /// The objects, each a list of state field names that are replaced together (e.g. a
     /// button with its light, a block's position with its orientation).
     pub objects: Vec<Vec<String>>,
@@ -259,6 +263,7 @@ impl GoalMix {
         Ok(GoalMixer {
             probability: self.probability,
             unchanged_below: self.unchanged_below,
+            idle_windows: self.idle_windows,
             objects,
         })
     }
@@ -269,6 +274,7 @@ impl GoalMix {
 pub struct GoalMixer {
     probability: f64,
     unchanged_below: f32,
+    idle_windows: bool,
     objects: Vec<Vec<usize>>,
 }
 
@@ -276,22 +282,30 @@ impl GoalMixer {
     /// Gives `goal` the state in `donor` of every object that stays unchanged over `window`
     /// (its states one after the other, first row to goal row): each of its entries within
     /// `unchanged_below` of the first row's value in every row, so an object moved and put
-    /// back within the window keeps its goal. Whether a window is mixed at all is
-    /// [`GoalMixer::draw`]'s.
+    /// back within the window keeps its goal. A window in which every object is unchanged is
+    /// left as it is unless the option's `idle_windows` is set. Whether a window is mixed at
+    /// all is [`GoalMixer::draw`]'s.
     pub fn mix(&self, window: &[f32], donor: &[f32], goal: &mut [f32]) {
         let s = goal.len();
         let Some(first) = window.get(..s) else {
             return;
         };
-        for obj in &self.objects {
-            let unchanged = window.chunks_exact(s).all(|row| {
-                obj.iter()
-                    .all(|&i| (row[i] - first[i]).abs() < self.unchanged_below)
-            });
-            if unchanged {
-                for &i in obj {
-                    goal[i] = donor[i];
-                }
+        let unchanged: Vec<bool> = self
+            .objects
+            .iter()
+            .map(|obj| {
+                window.chunks_exact(s).all(|row| {
+                    obj.iter()
+                        .all(|&i| (row[i] - first[i]).abs() < self.unchanged_below)
+                })
+            })
+            .collect();
+        if !self.idle_windows && unchanged.iter().all(|&u| u) {
+            return;
+        }
+        for (obj, _) in self.objects.iter().zip(&unchanged).filter(|(_, u)| **u) {
+            for &i in obj {
+                goal[i] = donor[i];
             }
         }
     }

@@ -1686,9 +1686,10 @@ mod tests {
             (windows, batch)
         };
         let rows = |t: &Tensor| t.to_vec2::<f32>().unwrap();
-        let cfg = |p: f64| GoalMix {
+        let cfg = |p: f64, idle_windows: bool| GoalMix {
             probability: p,
             unchanged_below: 0.01,
+            idle_windows,
             objects: vec![
                 vec!["lamp".into()],
                 vec!["door".into()],
@@ -1697,12 +1698,12 @@ mod tests {
         };
         let own = |w: &Window| data.state(w.goal_row()).to_vec();
         let (_, plain) = build(None, Arch::Gcbc, 4);
-        for mix in [None, Some(cfg(0.0).resolve(&names).unwrap())] {
+        for mix in [None, Some(cfg(0.0, true).resolve(&names).unwrap())] {
             let (windows, batch) = build(mix.as_ref(), Arch::Gcbc, 4);
             let g = rows(&batch.g);
             assert!(windows.iter().enumerate().all(|(b, w)| g[2 * b] == own(w)));
         }
-        let all = cfg(1.0).resolve(&names).unwrap();
+        let all = cfg(1.0, true).resolve(&names).unwrap();
         let (windows, batch) = build(Some(&all), Arch::Lmp, 4);
         // The option draws from its own stream: the windows, time steps and actions are those
         // of the run without it.
@@ -1748,7 +1749,24 @@ mod tests {
             }
         }
         assert!(door_replaced > 10, "{door_replaced}");
-        let half = cfg(0.5).resolve(&names).unwrap();
+        // Without `idle_windows`, a window that moved no object keeps its own goal.
+        let busy = cfg(1.0, false).resolve(&names).unwrap();
+        let (windows, batch) = build(Some(&busy), Arch::Gcbc, 4);
+        let g = rows(&batch.g);
+        let mut idle = 0;
+        for (b, w) in windows.iter().enumerate() {
+            let first = data.state(w.start);
+            let moved = (w.start..=w.goal_row())
+                .any(|r| data.state(r)[2] != first[2] || data.state(r)[3] != first[3]);
+            if moved {
+                assert!([13.0, 14.0, 15.0].contains(&g[2 * b][0]), "{:?}", g[2 * b]);
+            } else {
+                idle += 1;
+                assert_eq!(g[2 * b], own(w), "an idle window is not mixed");
+            }
+        }
+        assert!(idle > 10, "{idle}");
+        let half = cfg(0.5, true).resolve(&names).unwrap();
         let (windows, batch) = build(Some(&half), Arch::Gcbc, 5);
         let g = rows(&batch.g);
         let mixed = windows
@@ -1767,6 +1785,7 @@ mod tests {
         let mix = |p: f64, below: f32, objects: &[&[&str]]| GoalMix {
             probability: p,
             unchanged_below: below,
+            idle_windows: false,
             objects: objects
                 .iter()
                 .map(|o| o.iter().map(|f| f.to_string()).collect())
