@@ -165,6 +165,17 @@ impl WindowSampler {
     }
 }
 
+/// The index of the state field `name` in `names`; a name the layout lacks is refused as
+/// `{what} `name` is not in the data's state layout`, listing the fields.
+pub(crate) fn field_index(names: &[String], name: &str, what: &str) -> Result<usize> {
+    names.iter().position(|m| m == name).ok_or_else(|| {
+        LearnError::Config(format!(
+            "{what} `{name}` is not in the data's state layout (fields: {})",
+            names.join(", ")
+        ))
+    })
+}
+
 /// Goals that also differ in objects the window left alone (a training option, not in
 /// Learning from Play).
 ///
@@ -177,8 +188,8 @@ impl WindowSampler {
 /// episodes. The actions to learn stay the window's: act on the change the window made while
 /// the goal differs elsewhere too. A window that changed no object (the arm only moved) is
 /// left as it is unless `idle_windows` is set: mixed, it would teach the policy to follow the
-/// goal's arm and pass over every object its goal moves. Entries that belong to no object (e.g. the arm's) are never replaced. Validation batches
-/// are mixed the same way, so a run's validation loss is comparable with runs of the same
+/// goal's arm and pass over every object its goal moves. Entries that belong to no object
+/// (e.g. the arm's) are never replaced. Validation batches are mixed the same way, so a run's validation loss is comparable with runs of the same
 /// `goal_mix` only. The mixing draws from a stream of its own: a run with the option samples
 /// the same windows, time steps and noise as one without.
 ///
@@ -239,12 +250,7 @@ impl GoalMix {
             }
             let mut idx = Vec::with_capacity(fields.len());
             for f in fields {
-                let Some(i) = names.iter().position(|n| n == f) else {
-                    return bad(format!(
-                        "field `{f}` is not in the data's state layout (fields: {})",
-                        names.join(", ")
-                    ));
-                };
+                let i = field_index(names, f, "goal_mix: field")?;
                 if let Some(prev) = owner[i] {
                     let wher = if prev == o {
                         format!("twice in object {o}")

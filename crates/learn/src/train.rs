@@ -203,14 +203,7 @@ impl TrainConfig {
     /// The network sizes this configuration gives for data whose state fields are called
     /// `names`; an offset naming a field the layout lacks is an error.
     pub fn dims(&self, names: &[String], action_dim: usize) -> Result<ModelDims> {
-        let find = |n: &String| {
-            names.iter().position(|m| m == n).ok_or_else(|| {
-                LearnError::Config(format!(
-                    "offset field `{n}` is not in the data's state layout (fields: {})",
-                    names.join(", ")
-                ))
-            })
-        };
+        let find = |n: &String| crate::relabel::field_index(names, n, "offset field");
         let offsets = self
             .offsets
             .iter()
