@@ -1312,7 +1312,7 @@ fn warm_start_decoder(
     let bad = |reason: String| {
         LearnError::Config(format!(
             "init_decoder `{}`: {reason}; it must be a Play-GCBC folder with the same sizes and options \
-             as this policy, trained on this run's data or on its first data folders",
+             as this policy, trained on this run's `--data` folders or on the first of them, in order",
             dir.display()
         ))
     };
@@ -1339,7 +1339,8 @@ fn warm_start_decoder(
     }
     if !extends_data(data_hash, &old.data_hash) {
         return Err(bad(format!(
-            "it was trained on data {} and this run's data is {data_hash}",
+            "it was trained on data {} and this run's data is {data_hash} (the `--data` folders' \
+             hashes, joined by `+`)",
             old.data_hash
         )));
     }

@@ -478,6 +478,20 @@ fn a_decoder_warm_started_from_a_gcbc_starts_at_its_loss() {
     let e = train_on_data(&wide, &data, &tmp.path().join("wide"), go()).unwrap_err();
     assert!(e.to_string().contains("init_decoder"), "{e}");
 
+    // A GCBC trained on other data is refused, naming both data hashes and what is accepted.
+    let other_dir = tmp.path().join("other");
+    synthetic::write_reaching_play(&other_dir, 60, 100, 30, 4).unwrap();
+    let other = PlayData::load(&other_dir).unwrap();
+    let e = train_on_data(&still(Some(&gcbc)), &other, &tmp.path().join("o"), go()).unwrap_err();
+    let msg = e.to_string();
+    for part in [
+        data.sidecar.data_hash.as_str(),
+        other.sidecar.data_hash.as_str(),
+        "`--data` folders or on the first of them",
+    ] {
+        assert!(msg.contains(part), "`{part}` not in: {msg}");
+    }
+
     // A GCBC started from the GCBC (a second training phase) starts at its loss: the same
     // validation windows, the same weights.
     let second = TrainConfig {
