@@ -14,6 +14,7 @@ use belt_playground::play::PlayConfig;
 use belt_playground::task::Task;
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
@@ -324,7 +325,9 @@ enum PolicyWhat {
     Check {
         #[command(flatten)]
         bench: BenchArgs,
-        /// Print `{"arch":..,"tasks":{..},"mean":M}` as the last line.
+        /// Print `{"arch":..,"tasks":{..},"mean":M,"mean_within":{..}}` as the last line. Each
+        /// task gives its success, its success within 32 / 64 / 96 policy steps (one BELT edge
+        /// of that length), its mean steps to success and its scripted executions' mean length.
         #[arg(long)]
         json: bool,
     },
@@ -426,10 +429,30 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
             if *json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
+                let within = |m: &BTreeMap<usize, f64>| {
+                    m.iter()
+                        .map(|(k, v)| format!("{v:.2} in {k}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
                 for (task, r) in &report.tasks {
-                    println!("{task:<18} {:>5.2} ({} trials)", r.success, r.trials);
+                    let steps = r
+                        .mean_steps_to_success
+                        .map_or("--".into(), |s| format!("{s:.0}"));
+                    println!(
+                        "{task:<18} {:>5.2} ({} trials; {}; mean steps {steps}, scripted {:.0})",
+                        r.success,
+                        r.trials,
+                        within(&r.success_within),
+                        r.mean_scripted_steps
+                    );
                 }
-                println!("{} mean success {:.3}", report.arch, report.mean);
+                println!(
+                    "{} mean success {:.3} ({} steps)",
+                    report.arch,
+                    report.mean,
+                    within(&report.mean_within)
+                );
             }
             Ok(())
         }

@@ -195,6 +195,21 @@ fn the_policy_check_reports_every_task_and_repeats_itself() {
     assert!(tasks.values().all(|t| t["trials"] == 1));
     let mean = v["mean"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&mean), "{mean}");
+    // Successes within BELT's edge lengths: at most the task's success, never fewer with a
+    // longer edge.
+    for t in tasks.values() {
+        let within: Vec<f64> = ["32", "64", "96"]
+            .iter()
+            .map(|k| t["success_within"][k].as_f64().unwrap())
+            .collect();
+        let success = t["success"].as_f64().unwrap();
+        assert!(
+            within.windows(2).all(|w| w[0] <= w[1]) && within[2] <= success,
+            "{t}"
+        );
+        assert_eq!(t["mean_steps_to_success"].is_null(), success == 0.0, "{t}");
+    }
+    assert!(v["mean_within"]["96"].as_f64().unwrap() <= mean);
     // The same seed gives the same bytes.
     assert_eq!(belt(&args).stdout, out.stdout);
     let out = belt(&[

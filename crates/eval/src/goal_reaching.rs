@@ -6,7 +6,7 @@ use crate::PolicyStepper;
 use crate::{EvalError, Result};
 use belt_learn::{Actor, Policy};
 use belt_playground::Playground;
-use belt_playground::detect::{detect, goal_index};
+use belt_playground::detect::{Thresholds, completion_index, detect, goal_index};
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
@@ -57,13 +57,48 @@ impl Default for GoalReachingConfig {
     }
 }
 
+/// The edge lengths at which [`TaskResult::success_within`] counts the successes: BELT's
+/// default edge durations T (the paper's 32, 64 and 96 control steps).
+pub const WITHIN_STEPS: [usize; 3] = [32, 64, 96];
+
 /// Result per task.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TaskResult {
     /// Trials run.
     pub trials: usize,
     /// Success rate.
     pub success: f64,
+    /// Share of the trials done within each of [`WITHIN_STEPS`] policy steps: the success
+    /// rate of one BELT edge of that length towards this goal.
+    #[serde(default)]
+    pub success_within: BTreeMap<usize, f64>,
+    /// Mean policy steps until the task's detector fired, over the successful trials (`None`
+    /// without one).
+    #[serde(default)]
+    pub mean_steps_to_success: Option<f64>,
+    /// Mean length of the scripted executions that provided the goals.
+    #[serde(default)]
+    pub mean_scripted_steps: f64,
+}
+
+impl TaskResult {
+    /// The figures of a task's trials.
+    pub fn of(trials: &[TrialTrace]) -> Self {
+        let n = trials.len().max(1) as f64;
+        let done: Vec<usize> = trials.iter().filter_map(|t| t.steps_to_success).collect();
+        let success_within = WITHIN_STEPS
+            .iter()
+            .map(|&k| (k, done.iter().filter(|&&d| d <= k).count() as f64 / n))
+            .collect();
+        Self {
+            trials: trials.len(),
+            success: done.len() as f64 / n,
+            success_within,
+            mean_steps_to_success: (!done.is_empty())
+                .then(|| done.iter().sum::<usize>() as f64 / done.len() as f64),
+            mean_scripted_steps: trials.iter().map(|t| t.scripted_steps as f64).sum::<f64>() / n,
+        }
+    }
 }
 
 /// Result of [`policy_check`].
@@ -75,6 +110,9 @@ pub struct GoalReachingReport {
     pub tasks: BTreeMap<String, TaskResult>,
     /// Mean success over tasks.
     pub mean: f64,
+    /// Mean over tasks of [`TaskResult::success_within`].
+    #[serde(default)]
+    pub mean_within: BTreeMap<usize, f64>,
 }
 
 /// One trial of the benchmark as [`policy_trace`] records it: what the policy was given and
@@ -87,6 +125,9 @@ pub struct TrialTrace {
     pub trial: usize,
     /// The task's detector accepted the policy's states.
     pub success: bool,
+    /// Policy steps until the detector fired (`None` on failure).
+    #[serde(default)]
+    pub steps_to_success: Option<usize>,
     /// The simulation turned unstable and the rollout ended early (counted as a failure).
     pub unstable: bool,
     /// Steps the policy was given: max(`min_steps`, `scripted_steps`).
@@ -182,11 +223,22 @@ fn trial(
             rng,
         )?;
         // An unstable simulation is the policy's failure, not the benchmark's.
-        let success = rolled.stable && detect(task, start.as_slice(), &rolled.states);
+        let steps_to_success = if rolled.stable {
+            completion_index(
+                task,
+                &Thresholds::default(),
+                start.as_slice(),
+                &rolled.states,
+            )
+            .map(|i| i + 1)
+        } else {
+            None
+        };
         return Ok(TrialTrace {
             task: task.name().to_string(),
             trial: 0,
-            success,
+            success: steps_to_success.is_some(),
+            steps_to_success,
             unstable: !rolled.stable,
             horizon,
             scripted_steps: scripted.steps,
@@ -256,14 +308,14 @@ pub(crate) fn roll(
     })
 }
 
-/// The trials of one task, on the task's own random stream: `keep` decides whether each
-/// trial's trace is returned (the count of successes always is).
+/// The trials of one task, on the task's own random stream: `record` decides whether each
+/// trial's states and actions are kept in its trace.
 fn run_task(
     policy: &Policy,
     task: Task,
     cfg: &GoalReachingConfig,
-    keep: bool,
-) -> Result<(usize, Vec<TrialTrace>)> {
+    record: bool,
+) -> Result<Vec<TrialTrace>> {
     let starts: Vec<SymState> = symbolic::reset_states()
         .into_iter()
         .filter(|s| s.admits(task))
@@ -274,17 +326,13 @@ fn run_task(
     let mut env = Playground::new()?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     rng.set_stream(task.index() as u64 + 1);
-    let mut ok = 0;
-    let mut kept = Vec::new();
+    let mut traces = Vec::with_capacity(cfg.trials);
     for k in 0..cfg.trials {
-        let mut t = trial(&mut env, policy, task, &starts, cfg, keep, &mut rng)?;
-        ok += usize::from(t.success);
-        if keep {
-            t.trial = k;
-            kept.push(t);
-        }
+        let mut t = trial(&mut env, policy, task, &starts, cfg, record, &mut rng)?;
+        t.trial = k;
+        traces.push(t);
     }
-    Ok((ok, kept))
+    Ok(traces)
 }
 
 fn check_trials(cfg: &GoalReachingConfig) -> Result<()> {
@@ -309,7 +357,7 @@ pub fn policy_trace(
     check_trials(cfg)?;
     let per_task: Vec<Vec<TrialTrace>> = tasks
         .par_iter()
-        .map(|&task| run_task(policy, task, cfg, true).map(|r| r.1))
+        .map(|&task| run_task(policy, task, cfg, true))
         .collect::<Result<_>>()?;
     Ok(per_task.into_iter().flatten().collect())
 }
@@ -317,23 +365,24 @@ pub fn policy_trace(
 /// Run the benchmark for every task (in parallel over tasks; deterministic per seed).
 pub fn policy_check(policy: &Policy, cfg: &GoalReachingConfig) -> Result<GoalReachingReport> {
     check_trials(cfg)?;
-    let results: Vec<(Task, usize)> = Task::ALL
+    let tasks: BTreeMap<String, TaskResult> = Task::ALL
         .par_iter()
-        .map(|&task| run_task(policy, task, cfg, false).map(|r| (task, r.0)))
+        .map(|&task| {
+            run_task(policy, task, cfg, false)
+                .map(|traces| (task.name().to_string(), TaskResult::of(&traces)))
+        })
         .collect::<Result<_>>()?;
-    let tasks: BTreeMap<String, TaskResult> = results
+    let n = tasks.len() as f64;
+    let mean = tasks.values().map(|r| r.success).sum::<f64>() / n;
+    let mean_within = WITHIN_STEPS
         .iter()
-        .map(|&(t, ok)| {
+        .map(|k| {
             (
-                t.name().to_string(),
-                TaskResult {
-                    trials: cfg.trials,
-                    success: ok as f64 / cfg.trials as f64,
-                },
+                *k,
+                tasks.values().map(|r| r.success_within[k]).sum::<f64>() / n,
             )
         })
         .collect();
-    let mean = tasks.values().map(|r| r.success).sum::<f64>() / tasks.len() as f64;
     let arch = match policy.config().train.arch {
         belt_learn::Arch::Lmp => "lmp",
         belt_learn::Arch::Gcbc => "gcbc",
@@ -342,5 +391,6 @@ pub fn policy_check(policy: &Policy, cfg: &GoalReachingConfig) -> Result<GoalRea
         arch: arch.to_string(),
         tasks,
         mean,
+        mean_within,
     })
 }

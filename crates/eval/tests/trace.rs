@@ -1,8 +1,11 @@
 //! `policy_trace` on the committed Play-LMP: the traced trials are the benchmark's trials.
 
-use belt_eval::goal_reaching::{GoalReachingConfig, TrialTrace, policy_check, policy_trace};
+use belt_eval::goal_reaching::{
+    GoalReachingConfig, TaskResult, TrialTrace, WITHIN_STEPS, policy_check, policy_trace,
+};
 use belt_eval::layout::{action_bounds, layout_info};
 use belt_learn::Policy;
+use belt_playground::detect::detect;
 use belt_playground::task::Task;
 use std::path::PathBuf;
 
@@ -61,19 +64,70 @@ fn traced_trials_are_the_checks_trials() {
             assert!(closest < 0.05, "{closest}");
         }
     }
-    for task in tasks {
-        let ok = traces
+    for t in &traces {
+        // The detector fires at the recorded step and not before it.
+        let task: Task = t.task.parse().unwrap();
+        assert_eq!(t.success, t.steps_to_success.is_some());
+        let start: Vec<f64> = t.start.iter().map(|&v| f64::from(v)).collect();
+        let states: Vec<Vec<f64>> = t
+            .states
             .iter()
-            .filter(|t| t.task == task.name() && t.success)
-            .count();
-        assert_eq!(
-            ok as f64 / 3.0,
-            check.tasks[task.name()].success,
-            "{task:?}"
-        );
+            .map(|s| s.iter().map(|&v| f64::from(v)).collect())
+            .collect();
+        let fires = |n: usize| detect(task, &start, &states[..n]);
+        match t.steps_to_success {
+            Some(n) => assert!(n <= t.horizon && fires(n) && !fires(n - 1), "{t:?}"),
+            None => assert!(t.unstable || !fires(states.len())),
+        }
+    }
+    for task in tasks {
+        let of_task: Vec<TrialTrace> = traces
+            .iter()
+            .filter(|t| t.task == task.name())
+            .cloned()
+            .collect();
+        let r = &check.tasks[task.name()];
+        // The check's figures are its trials', the traced ones.
+        assert_eq!(*r, TaskResult::of(&of_task), "{task:?}");
+        let ok = of_task.iter().filter(|t| t.success).count();
+        assert_eq!(ok as f64 / 3.0, r.success, "{task:?}");
+        let within: Vec<f64> = WITHIN_STEPS.iter().map(|k| r.success_within[k]).collect();
+        assert!(within.windows(2).all(|w| w[0] <= w[1]) && within[2] <= r.success);
     }
     // The same settings give the same trace.
     assert_eq!(policy_trace(&policy, &cfg, &tasks).unwrap(), traces);
+}
+
+#[test]
+fn a_tasks_figures_count_its_trials_by_steps_to_success() {
+    let trial = |steps: Option<usize>, scripted: usize| TrialTrace {
+        task: "open_drawer".into(),
+        trial: 0,
+        success: steps.is_some(),
+        steps_to_success: steps,
+        unstable: false,
+        horizon: 200,
+        scripted_steps: scripted,
+        start: vec![],
+        goal: vec![],
+        states: vec![],
+        actions: vec![],
+    };
+    let r = TaskResult::of(&[
+        trial(Some(20), 100),
+        trial(Some(70), 150),
+        trial(None, 110),
+        trial(Some(150), 160),
+    ]);
+    assert_eq!((r.trials, r.success), (4, 0.75));
+    let within: Vec<(usize, f64)> = r.success_within.into_iter().collect();
+    assert_eq!(within, vec![(32, 0.25), (64, 0.25), (96, 0.5)]);
+    assert_eq!(r.mean_steps_to_success, Some(80.0));
+    assert_eq!(r.mean_scripted_steps, 130.0);
+    assert_eq!(
+        TaskResult::of(&[trial(None, 90)]).mean_steps_to_success,
+        None
+    );
 }
 
 #[test]
@@ -82,6 +136,7 @@ fn closest_approaches_are_minima_over_the_start_and_the_states() {
         task: "push_red".into(),
         trial: 0,
         success: false,
+        steps_to_success: None,
         unstable: false,
         horizon: 2,
         scripted_steps: 2,
