@@ -26,18 +26,10 @@ phase2=scripts/exp/gcbc-goalmix$suffix-phase2.toml
 train_gcbc() { # config data out [extra flags]
   "$BELT" train policy --arch gcbc --config "$1" --data "$2" --out "$3" --seed 0 "${@:4}"
 }
-[ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play
-train_gcbc "$cfg" out/play "$o/train-gcbc-r0"
-data=out/play
-gcbc=$o/train-gcbc-r0
-for r in 1 2; do
-  if [ ! -f "$o/corrections-$r/play.json" ]; then
-    "$BELT" corrections --policy "$gcbc/policy" --episodes 20000 --seed "$r" --out "$o/corrections-$r"
-  fi
-  data="$data,$o/corrections-$r"
-  gcbc="$o/train-gcbc-r$r"
-  train_gcbc "$cfg" "$data" "$gcbc"
-done
+. scripts/exp/common.sh
+corrective_data "$cfg" "$o"
+gcbc=$o/train-gcbc-r2
+train_gcbc "$cfg" "$data" "$gcbc"
 if [ ! -d "$o/train-gcbc" ]; then
   cp -r "$gcbc" "$o/train-gcbc.partial"
   mv "$o/train-gcbc.partial" "$o/train-gcbc"
@@ -47,9 +39,4 @@ train_gcbc "$phase2" "$data" "$o/train-gcbc-phase2"
 rm -rf "$o/policy-gcbc"
 cp -r "$o/train-gcbc-phase2/policy" "$o/policy-gcbc"
 "$BELT" policy configure --model "$o/policy-gcbc" --noise-scale 0.25
-if [ ! -f "$o/rollouts/rollouts.json" ]; then
-  "$BELT" rollouts --policy "$o/policy-gcbc" --play out/play --count 20000 --seed 0 --out "$o/rollouts"
-fi
-"$BELT" train tdc --data "out/play,$o/rollouts" --out "$o/train-tdc" --seed 0
-"$BELT" train task-model --config models/train-task-model.toml --data "$o/rollouts" --out "$o/train-task-model" --seed 0
-"$BELT" goals --data "$o/rollouts" --count 2500 --seed 0 --out "$o/goals.json"
+planning_models "$o"

@@ -189,9 +189,10 @@ pub(crate) fn field_index(names: &[String], name: &str, what: &str) -> Result<us
 /// the goal differs elsewhere too. A window that changed no object (the arm only moved) is
 /// left as it is unless `idle_windows` is set: mixed, it would teach the policy to follow the
 /// goal's arm and pass over every object its goal moves. Entries that belong to no object
-/// (e.g. the arm's) are never replaced. Validation batches are mixed the same way, so a run's validation loss is comparable with runs of the same
-/// `goal_mix` only. The mixing draws from a stream of its own: a run with the option samples
-/// the same windows, time steps and noise as one without.
+/// (e.g. the arm's) are never replaced. Validation batches are mixed the same way, so a
+/// run's validation loss is comparable with runs of the same `goal_mix` only. The mixing
+/// draws from a stream of its own: a run with the option samples the same windows, time
+/// steps and noise as one without.
 ///
 /// ```toml
 /// [goal_mix]
