@@ -3,11 +3,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use belt_eval::layout::layout_info;
+use belt_eval::layout::{layout_info, load_action_model, load_policy};
 use belt_eval::model_checks::{FreshData, action_model_check, fresh_check_data, task_model_check};
 use belt_learn::{
-    ActionModel, DynamicsConfig, DynamicsTrainReport, PlayData, Policy, RolloutData, TaskModel,
-    progress_bar, train_action_model, train_task_model,
+    DynamicsConfig, DynamicsTrainReport, PlayData, Policy, RolloutData, TaskModel, progress_bar,
+    train_action_model, train_task_model,
 };
 use clap::{Args, Subcommand};
 
@@ -87,7 +87,7 @@ impl FreshArgs {
         check_policy: impl FnOnce(&Policy) -> Result<()>,
         f: impl FnOnce(&Path, &Path) -> Result<T>,
     ) -> Result<T> {
-        let policy = Policy::load_for_layout(&self.policy, &layout_info())
+        let policy = load_policy(&self.policy)
             .with_context(|| format!("loading the policy in {}", self.policy.display()))?;
         check_policy(&policy)?;
         let (work, temporary) = match &self.work {
@@ -238,7 +238,7 @@ pub fn action_model(args: &ActionModelArgs) -> Result<()> {
         fresh,
         json,
     } = &args.what;
-    let am = ActionModel::load_for_layout(model, &layout_info())
+    let am = load_action_model(model)
         .with_context(|| format!("loading the action model in {}", model.display()))?;
     let check = |dirs: &[&Path]| -> Result<_> {
         let folders = dirs

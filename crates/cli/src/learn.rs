@@ -3,7 +3,7 @@
 use anyhow::{Context, Result, bail};
 use belt_eval::corrective::{CorrectionConfig, record_corrections};
 use belt_eval::goal_reaching::{ActionMode, GoalReachingConfig, policy_check, policy_trace};
-use belt_eval::layout::{ACTION_NAMES, layout_info};
+use belt_eval::layout::{ACTION_NAMES, layout_info, load_policy};
 use belt_eval::play::record_play;
 use belt_eval::rollouts::{RolloutConfig, collect_rollouts_with};
 use belt_learn::tdc::{TdcConfig, tdc_check, train_tdc};
@@ -397,7 +397,7 @@ impl BenchArgs {
         if self.min_steps == 0 {
             bail!("--min-steps 0 gives the policy no time; give at least 1");
         }
-        let mut policy = Policy::load_for_layout(&self.model, &layout_info())
+        let mut policy = load_policy(&self.model)
             .with_context(|| format!("loading the policy in {}", self.model.display()))?;
         if let Some(noise_scale) = self.noise_scale {
             policy
@@ -601,7 +601,7 @@ fn say_resumed(resumed: usize, count: usize, what: &str, out: &Path) {
 
 /// Run `belt rollouts`: collect D_π.
 pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
-    let policy = Policy::load_for_layout(&args.policy, &layout_info())
+    let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
     let bar = ProgressBar::new(args.count as u64);
     bar.set_style(
@@ -668,7 +668,7 @@ pub struct CorrectionsArgs {
 
 /// Run `belt corrections`: corrective play from the policy's own states.
 pub fn corrections(args: &CorrectionsArgs) -> Result<()> {
-    let policy = Policy::load_for_layout(&args.policy, &layout_info())
+    let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
     let bar = ProgressBar::new(args.episodes as u64);
     bar.set_style(

@@ -7,13 +7,13 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use belt_core::{PlannerConfig, SelectorKind};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
-use belt_eval::layout::layout_info;
+use belt_eval::layout::{layout_info, load_policy};
 use belt_eval::planning::{
     ChainProblem, GoalBank, ModelKind, Models, PlanOutput, PlanSettings, Replanner,
     execute_replanning, execute_traced, plan_chain,
 };
 use belt_eval::report::{Report, report};
-use belt_learn::{Policy, Tdc};
+use belt_learn::Tdc;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -42,7 +42,7 @@ pub struct ModelArgs {
 impl ModelArgs {
     fn load(&self, need_tdc: bool) -> Result<Models> {
         let layout = layout_info();
-        let policy = Policy::load_for_layout(&self.policy, &layout)
+        let policy = load_policy(&self.policy)
             .with_context(|| format!("loading the policy from {}", self.policy.display()))?;
         let tdc = if need_tdc {
             Some(Arc::new(
@@ -58,11 +58,8 @@ impl ModelArgs {
                 self.goals.display()
             )
         })?;
-        let learned = belt_eval::edges::LearnedModels::load_available(
-            &self.task_model,
-            &self.action_model,
-            &layout,
-        )?;
+        let learned =
+            belt_eval::edges::LearnedModels::load_available(&self.task_model, &self.action_model)?;
         Ok(Models {
             policy: Arc::new(policy),
             tdc,
@@ -367,7 +364,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             args.seed,
         )?
     } else {
-        let policy = Policy::load_for_layout(&args.models.policy, &layout)?;
+        let policy = load_policy(&args.models.policy)?;
         execute_traced(
             &plan.problem,
             &policy,

@@ -9,22 +9,19 @@ use std::sync::Arc;
 
 use belt_core::{PlannerConfig, SelectorKind};
 use belt_eval::edges::LearnedModels;
-use belt_eval::layout::layout_info;
+use belt_eval::layout::{layout_info, load_policy};
 use belt_eval::planning::{ChainProblem, GoalBank, ModelKind, Models, PlanSettings, plan_chain};
-use belt_learn::{Policy, Tdc};
+use belt_learn::Tdc;
 use belt_playground::task::Task;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn models() -> Models {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models");
     let layout = layout_info();
-    let learned =
-        LearnedModels::load_available(&dir.join("task-model"), &dir.join("action-model"), &layout)
-            .expect("learned models");
+    let learned = LearnedModels::load_available(&dir.join("task-model"), &dir.join("action-model"))
+        .expect("learned models");
     Models {
-        policy: Arc::new(
-            Policy::load_for_layout(dir.join("policy-gcbc"), &layout).expect("policy"),
-        ),
+        policy: Arc::new(load_policy(&dir.join("policy-gcbc")).expect("policy")),
         tdc: Some(Arc::new(
             Tdc::load_for_layout(dir.join("tdc"), &layout).expect("tdc"),
         )),

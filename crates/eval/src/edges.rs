@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use belt_core::{BoxError, Edge, PlanRng, Propagator};
 use belt_learn::dynamics::{ActionModel, DynamicsScratch, TaskModel};
-use belt_learn::{Actor, LayoutInfo, Policy};
+use belt_learn::{Actor, Policy};
 use belt_playground::layout::OBS_DIM;
 
 use crate::planning::{LearnedEdges, ModelKind, PgState, PgTask};
@@ -116,16 +116,17 @@ pub struct LearnedModels {
 }
 
 impl LearnedModels {
-    /// Loads each model whose folder exists (a folder that exists but does not load is an
-    /// error; a missing one is reported when a method needs it).
-    pub fn load_available(task_dir: &Path, action_dir: &Path, layout: &LayoutInfo) -> Result<Self> {
+    /// Loads each model whose folder exists for this playground (a folder that exists but
+    /// does not load, or whose action model acts in other bounds, is an error; a missing one
+    /// is reported when a method needs it).
+    pub fn load_available(task_dir: &Path, action_dir: &Path) -> Result<Self> {
         let task = task_dir
             .is_dir()
-            .then(|| TaskModel::load_for_layout(task_dir, layout))
+            .then(|| TaskModel::load_for_layout(task_dir, &crate::layout::layout_info()))
             .transpose()?;
         let action = action_dir
             .is_dir()
-            .then(|| ActionModel::load_for_layout(action_dir, layout))
+            .then(|| crate::layout::load_action_model(action_dir))
             .transpose()?;
         Ok(Self { task, action })
     }

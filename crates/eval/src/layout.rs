@@ -1,6 +1,11 @@
 //! The playground's observation layout and action bounds, in `belt-learn`'s terms.
 
+use std::path::Path;
+
+use belt_learn::checkpoint::check_action_bounds;
 use belt_learn::data::{LayoutInfo, PlayMeta};
+use belt_learn::dynamics::ActionModel;
+use belt_learn::policy::Policy;
 use belt_playground::LAYOUT;
 use belt_playground::env::{MAX_STEP_TRANSLATION, MAX_STEP_YAW};
 use belt_playground::scene::{CONTROL_HZ, SCENE_VERSION};
@@ -44,4 +49,20 @@ pub fn play_meta(seed: u64) -> PlayMeta {
         control_hz: CONTROL_HZ,
         generator: None,
     }
+}
+
+/// Loads the policy in `dir` for this playground: same layout, same action bounds (a policy
+/// trained at another control rate or action scale is refused, naming both).
+pub fn load_policy(dir: &Path) -> belt_learn::Result<Policy> {
+    let (low, high) = action_bounds();
+    Policy::load_for_env(dir, &layout_info(), (&low, &high))
+}
+
+/// Loads the action model in `dir` for this playground, with [`load_policy`]'s checks.
+pub fn load_action_model(dir: &Path) -> belt_learn::Result<ActionModel> {
+    let model = ActionModel::load_for_layout(dir, &layout_info())?;
+    let (low, high) = action_bounds();
+    let c = model.config();
+    check_action_bounds(dir, (&c.action_low, &c.action_high), (&low, &high))?;
+    Ok(model)
 }

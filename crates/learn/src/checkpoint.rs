@@ -99,6 +99,28 @@ impl Sampling {
     }
 }
 
+/// Fails with [`LearnError::ActionBoundsMismatch`] unless the checkpoint in `dir`, which acts
+/// in `[actual_low, actual_high]`, uses the environment's bounds `[low, high]` (to 1e-6).
+pub fn check_action_bounds(
+    dir: &Path,
+    (actual_low, actual_high): (&[f32], &[f32]),
+    (low, high): (&[f32], &[f32]),
+) -> Result<()> {
+    let same = |a: &[f32], b: &[f32]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6)
+    };
+    if same(actual_low, low) && same(actual_high, high) {
+        return Ok(());
+    }
+    Err(LearnError::ActionBoundsMismatch {
+        path: dir.to_path_buf(),
+        expected_low: low.to_vec(),
+        expected_high: high.to_vec(),
+        actual_low: actual_low.to_vec(),
+        actual_high: actual_high.to_vec(),
+    })
+}
+
 /// Reads and parses `policy.json` of a checkpoint folder.
 pub fn read_config(dir: &Path) -> Result<CheckpointConfig> {
     let path = dir.join(CONFIG_FILE);

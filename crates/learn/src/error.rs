@@ -128,6 +128,23 @@ pub enum LearnError {
         /// Layout hash stored in the checkpoint.
         actual: String,
     },
+    /// A checkpoint acts in other action units than the environment it is used with (a
+    /// different control rate or action scale).
+    #[error(
+        "checkpoint {path} was trained on actions in [{actual_low:?}, {actual_high:?}], but this environment takes actions in [{expected_low:?}, {expected_high:?}] (another control rate or action scale); retrain it on data recorded by this build"
+    )]
+    ActionBoundsMismatch {
+        /// The checkpoint folder.
+        path: PathBuf,
+        /// The environment's lower action bounds.
+        expected_low: Vec<f32>,
+        /// The environment's upper action bounds.
+        expected_high: Vec<f32>,
+        /// The checkpoint's lower action bounds.
+        actual_low: Vec<f32>,
+        /// The checkpoint's upper action bounds.
+        actual_high: Vec<f32>,
+    },
     /// A checkpoint in the output folder belongs to another configuration or data set.
     #[error(
         "cannot resume from {path}: its {field} is {actual}, this run's is {expected} (use a fresh output folder)"

@@ -297,20 +297,16 @@ impl GoalMixer {
         let Some(first) = window.get(..s) else {
             return;
         };
-        let unchanged: Vec<bool> = self
-            .objects
-            .iter()
-            .map(|obj| {
-                window.chunks_exact(s).all(|row| {
-                    obj.iter()
-                        .all(|&i| (row[i] - first[i]).abs() < self.unchanged_below)
-                })
+        let unchanged = |obj: &[usize]| {
+            window.chunks_exact(s).all(|row| {
+                obj.iter()
+                    .all(|&i| (row[i] - first[i]).abs() < self.unchanged_below)
             })
-            .collect();
-        if !self.idle_windows && unchanged.iter().all(|&u| u) {
+        };
+        if !self.idle_windows && self.objects.iter().all(|obj| unchanged(obj)) {
             return;
         }
-        for (obj, _) in self.objects.iter().zip(&unchanged).filter(|(_, u)| **u) {
+        for obj in self.objects.iter().filter(|obj| unchanged(obj)) {
             for &i in obj {
                 goal[i] = donor[i];
             }

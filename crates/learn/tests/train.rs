@@ -371,6 +371,19 @@ fn bad_checkpoints_give_clear_errors() {
     );
     Policy::load_for_layout(&dir, &synthetic::layout()).unwrap();
 
+    // An environment with other action bounds (another control rate) is refused, naming both.
+    let config = Policy::load(&dir).unwrap().config().clone();
+    let (low, high) = (config.action_low.clone(), config.action_high.clone());
+    Policy::load_for_env(&dir, &synthetic::layout(), (&low, &high)).unwrap();
+    let tripled: Vec<f32> = high.iter().map(|h| 3.0 * h).collect();
+    let err = Policy::load_for_env(&dir, &synthetic::layout(), (&low, &tripled)).unwrap_err();
+    assert!(
+        matches!(&err, LearnError::ActionBoundsMismatch { expected_high, actual_high, .. }
+            if expected_high == &tripled && actual_high == &high),
+        "{err}"
+    );
+    assert!(err.to_string().contains("retrain"), "{err}");
+
     // Truncated weights.
     let w = dir.join(WEIGHTS_FILE);
     let bytes = std::fs::read(&w).unwrap();
