@@ -34,6 +34,7 @@ source scripts/exp/common.sh
 install_policy() { # run-folder destination
   if [ ! -f "$2/policy.json" ]; then
     rm -rf "$2"
+    mkdir -p "$(dirname "$2")"
     cp -r "$1/policy" "$2"
     "$BELT" policy configure --model "$2" --noise-scale 0.25
   fi
