@@ -54,8 +54,11 @@ pub fn play_meta(seed: u64) -> PlayMeta {
 /// Loads the policy in `dir` for this playground: same layout, same action bounds (a policy
 /// trained at another control rate or action scale is refused, naming both).
 pub fn load_policy(dir: &Path) -> belt_learn::Result<Policy> {
+    let policy = Policy::load_for_layout(dir, &layout_info())?;
     let (low, high) = action_bounds();
-    Policy::load_for_env(dir, &layout_info(), (&low, &high))
+    let c = policy.config();
+    check_action_bounds(dir, (&c.action_low, &c.action_high), (&low, &high))?;
+    Ok(policy)
 }
 
 /// Loads the action model in `dir` for this playground, with [`load_policy`]'s checks.

@@ -341,21 +341,6 @@ impl Policy {
         Self::load(dir)
     }
 
-    /// [`Policy::load_for_layout`], also failing with [`LearnError::ActionBoundsMismatch`]
-    /// unless the checkpoint acts in the environment's action bounds `[low, high]`: a policy
-    /// trained at another control rate or action scale would move at the wrong speed.
-    pub fn load_for_env(
-        dir: impl AsRef<Path>,
-        layout: &LayoutInfo,
-        (low, high): (&[f32], &[f32]),
-    ) -> Result<Self> {
-        let dir = dir.as_ref();
-        let policy = Self::load_for_layout(dir, layout)?;
-        let c = &policy.config;
-        checkpoint::check_action_bounds(dir, (&c.action_low, &c.action_high), (low, high))?;
-        Ok(policy)
-    }
-
     /// How actions are drawn (from `policy.json`, or [`Policy::set_sampling`]).
     pub fn sampling(&self) -> Sampling {
         self.config.sampling

@@ -4,7 +4,7 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
-use belt_learn::checkpoint::{CONFIG_FILE, WEIGHTS_FILE};
+use belt_learn::checkpoint::{CONFIG_FILE, WEIGHTS_FILE, check_action_bounds};
 use belt_learn::synthetic;
 use belt_learn::train::{CHECKPOINTS_DIR, LOSSES_CSV};
 use belt_learn::{
@@ -374,9 +374,9 @@ fn bad_checkpoints_give_clear_errors() {
     // An environment with other action bounds (another control rate) is refused, naming both.
     let config = Policy::load(&dir).unwrap().config().clone();
     let (low, high) = (config.action_low.clone(), config.action_high.clone());
-    Policy::load_for_env(&dir, &synthetic::layout(), (&low, &high)).unwrap();
+    check_action_bounds(&dir, (&low, &high), (&low, &high)).unwrap();
     let tripled: Vec<f32> = high.iter().map(|h| 3.0 * h).collect();
-    let err = Policy::load_for_env(&dir, &synthetic::layout(), (&low, &tripled)).unwrap_err();
+    let err = check_action_bounds(&dir, (&low, &high), (&low, &tripled)).unwrap_err();
     assert!(
         matches!(&err, LearnError::ActionBoundsMismatch { expected_high, actual_high, .. }
             if expected_high == &tripled && actual_high == &high),
