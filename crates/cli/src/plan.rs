@@ -59,7 +59,14 @@ impl ModelArgs {
             )
         })?;
         let learned =
-            belt_eval::edges::LearnedModels::load_available(&self.task_model, &self.action_model)?;
+            belt_eval::edges::LearnedModels::load_available(&self.task_model, &self.action_model)
+                .with_context(|| {
+                    format!(
+                        "loading the task model in {} and the action model in {} (a folder that does not exist is skipped)",
+                        self.task_model.display(),
+                        self.action_model.display()
+                    )
+                })?;
         Ok(Models {
             policy: Arc::new(policy),
             tdc,
