@@ -19,6 +19,17 @@ corrective_data() {
   done
 }
 
+# install_policy RUN DEST: the policy of the training run RUN as DEST, drawing actions with a
+# quarter of the learned noise (make-models.sh's NOISE_SCALE); skipped when DEST holds one.
+install_policy() {
+  if [ ! -f "$2/policy.json" ]; then
+    rm -rf "$2"
+    mkdir -p "$(dirname "$2")"
+    cp -r "$1/policy" "$2"
+    "$BELT" policy configure --model "$2" --noise-scale 0.25
+  fi
+}
+
 # planning_models DIR: from the policy DIR/policy-gcbc, the models BELT-task plans with, as
 # make-models.sh makes them: D_pi (DIR/rollouts), the TDC, the task model and the goal bank.
 planning_models() {

@@ -31,14 +31,6 @@ GCBC_STEPS=${GCBC_STEPS:-80000}
 STAGE=${STAGE:-full}
 # shellcheck source=scripts/exp/common.sh
 source scripts/exp/common.sh
-install_policy() { # run-folder destination
-  if [ ! -f "$2/policy.json" ]; then
-    rm -rf "$2"
-    mkdir -p "$(dirname "$2")"
-    cp -r "$1/policy" "$2"
-    "$BELT" policy configure --model "$2" --noise-scale 0.25
-  fi
-}
 mkdir -p out
 if [ "$STAGE" = reduced ]; then
   [ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play

@@ -21,9 +21,7 @@ fi
 . scripts/exp/common.sh
 corrective_data models/train-gcbc.toml out
 "$BELT" train policy --arch gcbc --config "$cfg" --data "$data" --out "$o/train" --seed 0
-rm -rf "$o/policy-gcbc"
-cp -r "$o/train/policy" "$o/policy-gcbc"
-"$BELT" policy configure --model "$o/policy-gcbc" --noise-scale 0.25
+install_policy "$o/train" "$o/policy-gcbc"
 [ -f "$o/check.json" ] || "$BELT" policy check --model "$o/policy-gcbc" --trials 20 --seed 1 --json > "$o/check.json"
 [ "${STAGE:-}" = models ] || exit 0
 planning_models "$o"

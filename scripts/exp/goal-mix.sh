@@ -36,7 +36,5 @@ if [ ! -d "$o/train-gcbc" ]; then
 fi
 train_gcbc "$cfg" "$data" "$o/train-gcbc" --steps 80000
 train_gcbc "$phase2" "$data" "$o/train-gcbc-phase2"
-rm -rf "$o/policy-gcbc"
-cp -r "$o/train-gcbc-phase2/policy" "$o/policy-gcbc"
-"$BELT" policy configure --model "$o/policy-gcbc" --noise-scale 0.25
+install_policy "$o/train-gcbc-phase2" "$o/policy-gcbc"
 planning_models "$o"
