@@ -22,34 +22,17 @@
 # the mix of the models before 2026-12-15).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-MINUTES=${MINUTES:-900}
-ROUNDS=${ROUNDS:-2}
-CORRECTIONS=${CORRECTIONS:-20000}
+# MINUTES, ROUNDS, CORRECTIONS and PLAY_ARGS: scripts/recipe.sh, sourced below.
 GCBC_STEPS=${GCBC_STEPS:-80000}
-PLAY_ARGS=${PLAY_ARGS:-}
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
 if [ -z "${BELT:-}" ]; then
   BELT=./target/release/belt
   cargo build --release -p belt
 fi
-if [ ! -f out/play/play.json ]; then
-  # shellcheck disable=SC2086 # PLAY_ARGS is a list of flags
-  "$BELT" play --minutes "$MINUTES" --seed 0 $PLAY_ARGS --out out/play
-fi
-"$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data out/play --out out/train-gcbc-r0 --seed 0
-data=out/play
-gcbc=out/train-gcbc-r0
-for r in $(seq 1 "$ROUNDS"); do
-  # A folder without play.json is an interrupted run: the same command resumes it from its
-  # partial/ batches (crates/eval/src/resume.rs), so it is not deleted. If the settings or
-  # the build changed since, belt refuses it, naming what differs: remove the folder then.
-  if [ ! -f "out/corrections-$r/play.json" ]; then
-    "$BELT" corrections --policy "$gcbc/policy" --episodes "$CORRECTIONS" --seed "$r" --out "out/corrections-$r"
-  fi
-  data="$data,out/corrections-$r"
-  gcbc="out/train-gcbc-r$r"
-  "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data "$data" --out "$gcbc" --seed 0
-done
+# shellcheck source=scripts/recipe.sh
+. scripts/recipe.sh
+corrective_data models/train-gcbc.toml out
+"$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data "$data" --out "$gcbc" --seed 0
 # The shipped GCBC (the ablation): the last round's run continued to GCBC_STEPS steps (its
 # first 20,000 are the round's, byte for byte; Polyak-averaged GCBCs keep improving with
 # length, docs/policy.md).

@@ -1,23 +1,9 @@
 # Steps shared by the scripts/exp candidate scripts, sourced from the repository root once
 # BELT is set. Finished steps are skipped, as in scripts/make-models.sh.
 
-# corrective_data CONFIG DIR: the data of make-models.sh's GCBC recipe with CONFIG. A GCBC
-# round 0 on play (DIR/train-gcbc-r0), then two corrective rounds of 20,000 episodes
-# (DIR/corrections-1, -2), each from the GCBC trained on everything before it
-# (DIR/train-gcbc-r1 on play + corrections-1). Sets $data to the pooled folders; the GCBC
-# on all of them is the caller's.
-corrective_data() {
-  local cfg=$1 dir=$2 r prev
-  [ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play
-  data=out/play
-  for r in 1 2; do
-    prev=$dir/train-gcbc-r$((r - 1))
-    "$BELT" train policy --arch gcbc --config "$cfg" --data "$data" --out "$prev" --seed 0
-    [ -f "$dir/corrections-$r/play.json" ] ||
-      "$BELT" corrections --policy "$prev/policy" --episodes 20000 --seed "$r" --out "$dir/corrections-$r"
-    data="$data,$dir/corrections-$r"
-  done
-}
+# corrective_data CONFIG DIR (scripts/recipe.sh): make-models.sh's data with CONFIG.
+# shellcheck source=scripts/recipe.sh
+. scripts/recipe.sh
 
 # install_policy RUN DEST: the policy of the training run RUN as DEST, drawing actions with a
 # quarter of the learned noise (make-models.sh's NOISE_SCALE); skipped when DEST holds one.
