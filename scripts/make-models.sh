@@ -22,7 +22,7 @@
 # the mix of the models before 2026-12-15).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# MINUTES, ROUNDS, CORRECTIONS and PLAY_ARGS: scripts/recipe.sh, sourced below.
+# MINUTES, ROUNDS, CORRECTIONS, PLAY_ARGS and NOISE_SCALE: scripts/recipe.sh, sourced below.
 GCBC_STEPS=${GCBC_STEPS:-80000}
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
 if [ -z "${BELT:-}" ]; then
@@ -57,7 +57,6 @@ install_model() { # run-folder model-subfolder destination
 # 0.639 / 0.603 drawing as learned; since 2026-12-17 (the GCBC's second phase, goals at most
 # 128 steps ahead) 0.739 / 0.647, and since 2026-12-21 (the Play-LMP's `prior_fraction`)
 # 0.739 / 0.694; since the Play-LMP's corrective round 0.739 / 0.731 (docs/policy.md).
-NOISE_SCALE=${NOISE_SCALE:-0.25}
 install_model out/train-gcbc-phase2 policy models/policy-gcbc
 "$BELT" policy configure --model models/policy-gcbc --noise-scale "$NOISE_SCALE"
 "$BELT" train policy --arch lmp --config models/train-lmp.toml --data "$data" --out out/train-lmp --seed 0

@@ -7,6 +7,7 @@ MINUTES=${MINUTES:-900}
 ROUNDS=${ROUNDS:-2}
 CORRECTIONS=${CORRECTIONS:-20000}
 PLAY_ARGS=${PLAY_ARGS:-}
+NOISE_SCALE=${NOISE_SCALE:-0.25}
 
 # corrective_data CONFIG DIR: play data in out/play (MINUTES simulated minutes, with the extra
 # `belt play` flags PLAY_ARGS) unless it is recorded; a GCBC round 0 on it with the training

@@ -5,14 +5,16 @@
 # shellcheck source=scripts/recipe.sh
 . scripts/recipe.sh
 
-# install_policy RUN DEST: the policy of the training run RUN as DEST, drawing actions with a
-# quarter of the learned noise (make-models.sh's NOISE_SCALE); skipped when DEST holds one.
+# install_policy RUN DEST: the policy of the training run RUN as DEST, drawing actions with
+# NOISE_SCALE (scripts/recipe.sh) times the learned noise, as make-models.sh installs it.
+# Skipped when DEST exists; an install cut off before `policy configure` is redone.
 install_policy() {
-  if [ ! -f "$2/policy.json" ]; then
-    rm -rf "$2"
+  if [ ! -d "$2" ]; then
+    rm -rf "$2.partial"
     mkdir -p "$(dirname "$2")"
-    cp -r "$1/policy" "$2"
-    "$BELT" policy configure --model "$2" --noise-scale 0.25
+    cp -r "$1/policy" "$2.partial"
+    "$BELT" policy configure --model "$2.partial" --noise-scale "$NOISE_SCALE"
+    mv "$2.partial" "$2"
   fi
 }
 

@@ -33,9 +33,10 @@ STAGE=${STAGE:-full}
 source scripts/exp/common.sh
 mkdir -p out
 if [ "$STAGE" = reduced ]; then
-  [ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play
-  "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data out/play --out out/train-gcbc-r0 --seed 0
-  install_policy out/train-gcbc-r0 out/10hz-r0/policy-gcbc
+  ROUNDS=0 # play and round 0 (out/train-gcbc-r0)
+  corrective_data models/train-gcbc.toml out
+  "$BELT" train policy --arch gcbc --config models/train-gcbc.toml --data "$data" --out "$gcbc" --seed 0
+  install_policy "$gcbc" out/10hz-r0/policy-gcbc
   planning_models out/10hz-r0
   exit 0
 fi

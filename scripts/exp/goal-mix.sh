@@ -28,7 +28,6 @@ train_gcbc() { # config data out [extra flags]
 }
 . scripts/exp/common.sh
 corrective_data "$cfg" "$o"
-gcbc=$o/train-gcbc-r2
 train_gcbc "$cfg" "$data" "$gcbc"
 if [ ! -d "$o/train-gcbc" ]; then
   cp -r "$gcbc" "$o/train-gcbc.partial"
