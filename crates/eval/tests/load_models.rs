@@ -12,8 +12,8 @@ fn models_dir() -> PathBuf {
 }
 
 /// Copies the checkpoint folder `name` of models/ to `to`, with its upper action bounds in
-/// `config` (the JSON file of the checkpoint) scaled by `scale`.
-fn copy_scaled(name: &str, config: &str, scale: f64, to: &Path) {
+/// `config` (the JSON file of the checkpoint) tripled.
+fn copy_tripled(name: &str, config: &str, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for entry in std::fs::read_dir(models_dir().join(name)).unwrap() {
         let path = entry.unwrap().path();
@@ -23,7 +23,7 @@ fn copy_scaled(name: &str, config: &str, scale: f64, to: &Path) {
     let mut json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     for h in json["action_high"].as_array_mut().unwrap() {
-        *h = (h.as_f64().unwrap() * scale).into();
+        *h = (h.as_f64().unwrap() * 3.0).into();
     }
     std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
 }
@@ -59,10 +59,10 @@ fn checkpoints_for_other_action_bounds_are_refused() {
 
     let tmp = tempfile::tempdir().unwrap();
     let policy = tmp.path().join("policy");
-    copy_scaled("policy-gcbc", "policy.json", 3.0, &policy);
+    copy_tripled("policy-gcbc", "policy.json", &policy);
     assert_refused(load_policy(&policy).unwrap_err(), &policy);
 
     let action = tmp.path().join("action-model");
-    copy_scaled("action-model", "action_model.json", 3.0, &action);
+    copy_tripled("action-model", "action_model.json", &action);
     assert_refused(load_action_model(&action).unwrap_err(), &action);
 }
