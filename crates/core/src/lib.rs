@@ -18,9 +18,12 @@
 //! [`maze`] is a complete small domain with a known answer (a point robot in a walled world
 //! with a switch-locked doorway). It is used by the tests, the benchmarks and the
 //! `point_maze` example, and doubles as a worked example of implementing every trait.
+//! [`extending`] is the guide to plugging in your own environment and policy, with a complete
+//! domain in one compiled example.
 #![warn(missing_docs)]
 
 mod error;
+pub mod extending;
 mod kdtree;
 pub mod maze;
 mod planner;
