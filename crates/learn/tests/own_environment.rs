@@ -4,8 +4,8 @@
 //! trained on it; D_π is collected with that policy in the robot's simulator and written with
 //! `RolloutWriter`; the TDC is trained on play and D_π, the task model on D_π. BELT then plans
 //! with the learned TDC's cutoff rule and the learned policy as its local policy, through the
-//! simulator and through the task model, and every plan found is executed again by the policy
-//! and judged by the detector.
+//! simulator and through the task model, and every plan found is executed nine times by the
+//! policy and judged by the detector.
 
 use std::ops::ControlFlow;
 use std::path::Path;
@@ -284,18 +284,33 @@ fn task_model_config() -> DynamicsConfig {
     }
 }
 
-/// Plans from the table's centre with the learned TDC's cutoff rule (or uniform selection),
-/// then executes each plan found once with the policy in the simulator: (found, replayed).
+/// What one propagator and selector did over the plan seeds.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    /// Plans found.
+    found: u64,
+    /// Executions of the found plans that the detector accepts.
+    successes: u64,
+}
+
+const SEEDS: u64 = 8;
+/// Executions per found plan, as in the paper.
+const REPLAYS: u64 = 9;
+
+/// Plans from the table's centre for each seed, then executes each plan found `REPLAYS` times
+/// with the policy in the simulator (its goals and durations, fresh noise).
 fn plan_and_replay<P: Propagator<State, State>>(
     policy: &Policy,
     goals: &[State],
     propagator: impl Fn() -> P,
     selector: impl Fn() -> Box<dyn Selector>,
-    seeds: u64,
-) -> (u64, u64) {
+) -> Row {
     let start = [0.5, 0.5, 0.0];
-    let (mut found, mut replayed) = (0, 0);
-    for seed in 0..seeds {
+    let mut row = Row {
+        found: 0,
+        successes: 0,
+    };
+    for seed in 0..SEEDS {
         let config = PlannerConfig::default();
         let goals = Goals(goals.to_vec());
         let mut belt = Belt::new(config, goals, propagator(), selector(), PadsLit).unwrap();
@@ -303,16 +318,18 @@ fn plan_and_replay<P: Propagator<State, State>>(
         if !plan.solved() {
             continue;
         }
-        found += 1;
+        row.found += 1;
         let mut rng = PlanRng::seed_from_u64(1_000 + seed);
-        let mut trajectory = vec![start];
-        for (goal, &steps) in plan.solution.tasks.iter().zip(&plan.solution.durations) {
-            let from = *trajectory.last().unwrap();
-            trajectory.extend(roll(policy, from, goal, steps, &mut rng).0);
+        for _ in 0..REPLAYS {
+            let mut trajectory = vec![start];
+            for (goal, &steps) in plan.solution.tasks.iter().zip(&plan.solution.durations) {
+                let from = *trajectory.last().unwrap();
+                trajectory.extend(roll(policy, from, goal, steps, &mut rng).0);
+            }
+            row.successes += u64::from(check_trajectory(&PadsLit, &trajectory));
         }
-        replayed += u64::from(check_trajectory(&PadsLit, &trajectory));
     }
-    (found, replayed)
+    row
 }
 
 #[test]
@@ -359,32 +376,38 @@ fn belt_plans_with_networks_learned_on_another_environment() {
     let sim = || Sim(&policy);
     let jump = || Jump(task_model.clone());
     let rows = [
-        ("sim, tdc64", plan_and_replay(&policy, &goals, sim, tdc, 4)),
+        ("sim, tdc64", plan_and_replay(&policy, &goals, sim, tdc)),
         (
             "sim, uniform",
-            plan_and_replay(&policy, &goals, sim, uniform, 4),
+            plan_and_replay(&policy, &goals, sim, uniform),
         ),
         (
             "task model, tdc64",
-            plan_and_replay(&policy, &goals, jump, tdc, 4),
+            plan_and_replay(&policy, &goals, jump, tdc),
         ),
         (
             "task model, uniform",
-            plan_and_replay(&policy, &goals, jump, uniform, 4),
+            plan_and_replay(&policy, &goals, jump, uniform),
         ),
     ];
-    for (name, (found, replayed)) in rows {
-        eprintln!("{name}: {found} of 4 plans found, {replayed} of them replay");
+    for (name, row) in rows {
+        eprintln!(
+            "{name}: {} of {SEEDS} plans found, {} of their {} executions succeed",
+            row.found,
+            row.successes,
+            row.found * REPLAYS
+        );
     }
     eprintln!("whole test {:?}", t0.elapsed());
-    // Through the simulator, the learned cutoff rule finds plans that replay, and uniform
-    // selection does not find them.
-    let (found, replayed) = rows[0].1;
-    assert!(found >= 3 && replayed >= 3, "{rows:?}");
-    assert!(rows[1].1.0 < found, "{rows:?}");
+    // Through the simulator, the learned cutoff rule finds plans, and most of their
+    // executions succeed; uniform selection finds fewer.
+    let sim_tdc = rows[0].1;
+    assert!(sim_tdc.found >= 6, "{rows:?}");
+    assert!(2 * sim_tdc.successes > sim_tdc.found * REPLAYS, "{rows:?}");
+    assert!(rows[1].1.found < sim_tdc.found, "{rows:?}");
     // The task model's plans are found but, as on the playground, seldom replay: the planner
-    // pairs nodes with goals that have more pads lit from places D_π rarely starts such a
-    // rollout (2.8% of its rollouts head for a goal with more pads lit), and the model
+    // pairs nodes with goals that have more pads lit from places where D_π rarely starts such
+    // a rollout (2.8% of its rollouts head for a goal with more pads lit), and the model
     // predicts the goal's lights there. The figures are printed, not asserted.
-    assert!(rows[2].1.0 >= 1, "{rows:?}");
+    assert!(rows[2].1.found >= 1, "{rows:?}");
 }
