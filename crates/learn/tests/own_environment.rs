@@ -15,8 +15,8 @@ use belt_core::{
     TaskSampler, TdcCutoff, Uniform, check_trajectory,
 };
 use belt_learn::{
-    Actor, Arch, DynamicsConfig, LayoutInfo, PlayData, PlayMeta, PlayWriter, Policy, RolloutInfo,
-    RolloutSidecar, RolloutWriter, Sampling, TaskModel, Tdc, TdcConfig, TrainConfig,
+    Actor, Arch, DynamicsConfig, LayoutInfo, PlayData, PlayMeta, PlayWriter, Policy, RolloutData,
+    RolloutInfo, RolloutSidecar, RolloutWriter, Sampling, TaskModel, Tdc, TdcConfig, TrainConfig,
     configure_sampling, tdc_check, train_policy, train_task_model, train_tdc,
 };
 use rand::{Rng, SeedableRng};
@@ -47,16 +47,21 @@ fn step(x: State, action: &[f32]) -> State {
     next
 }
 
+/// The pad world's state layout, which every checkpoint trained on its data records.
+fn layout() -> LayoutInfo {
+    LayoutInfo {
+        version: 1,
+        hash: "00000000000ad5a1".into(),
+        names: vec!["x".into(), "y".into(), "lit".into()],
+    }
+}
+
 /// Play: a scripted operator heading for random targets at up to full speed, with noise,
 /// and waiting at each until the next is drawn (2% a step); episodes start at random
 /// positions with random pads lit.
 fn record_play(dir: &Path, episodes: usize, steps: usize, seed: u64) {
     let meta = PlayMeta {
-        layout: LayoutInfo {
-            version: 1,
-            hash: "00000000000ad5a1".into(),
-            names: vec!["x".into(), "y".into(), "lit".into()],
-        },
+        layout: layout(),
         action_low: vec![-SPEED; 2],
         action_high: vec![SPEED; 2],
         env_version: "pads-test".into(),
@@ -343,10 +348,24 @@ fn belt_plans_with_networks_learned_on_another_environment() {
     let report = train_policy(&gcbc_config(), &play_dir, tmp.path().join("gcbc"), go()).unwrap();
     // As the shipped policies do, draw actions with a quarter of the learned noise.
     configure_sampling(&report.policy_dir, Sampling { noise_scale: 0.25 }).unwrap();
-    let policy = Policy::load(&report.policy_dir).unwrap();
+    let policy = Policy::load_for_layout(&report.policy_dir, &layout()).unwrap();
 
     let rollouts = tmp.path().join("rollouts");
     let goals = collect_rollouts(&policy, &play, &rollouts, 5_000, 5);
+
+    let d_pi = RolloutData::load(&rollouts).unwrap();
+    let (mut asked, mut lights) = (0, 0);
+    for (episode, info) in d_pi.play.episodes.iter().zip(&d_pi.infos) {
+        let start: State = d_pi.play.state(episode.start).try_into().unwrap();
+        let end: State = d_pi.play.state(episode.end - 1).try_into().unwrap();
+        asked += usize::from(info.goal[2] > start[2]);
+        lights += usize::from(end[2] > start[2]);
+    }
+    eprintln!(
+        "D_π: {:.1}% of the rollouts head for a goal with more pads lit, {:.1}% light one",
+        100.0 * asked as f64 / goals.len() as f64,
+        100.0 * lights as f64 / goals.len() as f64
+    );
 
     let dirs = [play_dir.as_path(), rollouts.as_path()];
     let tdc_dir = train_tdc(&tdc_config(), &dirs, &tmp.path().join("tdc"), go())
@@ -367,10 +386,11 @@ fn belt_plans_with_networks_learned_on_another_environment() {
     )
     .unwrap()
     .model_dir;
-    let task_model = TaskModel::load(&task_dir).unwrap();
+    let task_model = TaskModel::load_for_layout(&task_dir, &layout()).unwrap();
     eprintln!("trained in {:?}", t0.elapsed());
     let tdc = || -> Box<dyn Selector> {
-        Box::new(TdcCutoff::new(Tdc::load(&tdc_dir).unwrap(), 64.0).unwrap())
+        let tdc = Tdc::load_for_layout(&tdc_dir, &layout()).unwrap();
+        Box::new(TdcCutoff::new(tdc, 64.0).unwrap())
     };
     let uniform = || -> Box<dyn Selector> { Box::new(Uniform::new()) };
     let sim = || Sim(&policy);
@@ -405,9 +425,9 @@ fn belt_plans_with_networks_learned_on_another_environment() {
     assert!(sim_tdc.found >= 6, "{rows:?}");
     assert!(2 * sim_tdc.successes > sim_tdc.found * REPLAYS, "{rows:?}");
     assert!(rows[1].1.found < sim_tdc.found, "{rows:?}");
-    // The task model's plans are found but, as on the playground, seldom replay: the planner
-    // pairs nodes with goals that have more pads lit from places where D_π rarely starts such
-    // a rollout (2.8% of its rollouts head for a goal with more pads lit), and the model
-    // predicts the goal's lights there. The figures are printed, not asserted.
+    // The task model's plans are found (asserted) but, as on the playground, seldom replay
+    // (printed, not asserted): the planner pairs nodes with goals that have more pads lit
+    // from places where D_π rarely starts such a rollout, and the model predicts the goal's
+    // lights there.
     assert!(rows[2].1.found >= 1, "{rows:?}");
 }
