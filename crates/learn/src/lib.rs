@@ -12,6 +12,8 @@
 //! - [`tdc`]: the temporal distance classifier ([`train_tdc`], [`Tdc`], [`tdc_check`]).
 //! - [`dynamics`]: the task model and the action model ([`train_task_model`],
 //!   [`train_action_model`], [`TaskModel`], [`ActionModel`]).
+//! - [`pads`]: the pad world, an environment that is not the playground, and BELT's whole
+//!   learned recipe run on it in seconds.
 #![warn(missing_docs)]
 
 pub mod checkpoint;
@@ -19,6 +21,7 @@ pub mod data;
 pub mod dynamics;
 pub mod error;
 pub mod model;
+pub mod pads;
 pub mod policy;
 pub mod relabel;
 pub mod synthetic;
