@@ -44,6 +44,9 @@ struct Args {
     /// Task model mixture components (1: the L2 model).
     #[arg(long, default_value_t = 3)]
     components: usize,
+    /// The pads' radius (0.1 by default; smaller pads are harder to touch on the way).
+    #[arg(long, default_value_t = belt_learn::pads::PAD_RADIUS)]
+    pad_radius: f32,
     /// TDC cutoff in control steps.
     #[arg(long, default_value_t = 64.0)]
     d_cutoff: f64,
@@ -69,6 +72,9 @@ fn main() -> std::process::ExitCode {
 fn lab(args: Args) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let defaults = LabConfig::default();
     let mut cfg = LabConfig {
+        world: belt_learn::pads::World {
+            pad_radius: args.pad_radius,
+        },
         seeds: args.seeds,
         replays: args.replays,
         tdc_on_play: matches!(args.tdc_data, TdcData::PlayAndRollouts),

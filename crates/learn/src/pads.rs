@@ -37,7 +37,7 @@ pub type State = [f32; 3];
 
 /// The pads' centres, in the order they light.
 pub const PADS: [[f32; 2]; 3] = [[0.15, 0.15], [0.85, 0.85], [0.15, 0.85]];
-/// A pad lights when the robot is nearer its centre than this.
+/// A pad lights when the robot is nearer its centre than this, by default.
 pub const PAD_RADIUS: f32 = 0.1;
 /// The largest move per axis and control step.
 pub const SPEED: f32 = 0.01;
@@ -62,24 +62,59 @@ pub fn lit(x: &State) -> usize {
     x[2].round().clamp(0.0, PADS.len() as f32) as usize
 }
 
-/// The simulator's control step: the action moves the robot (clamped to the bounds and the
-/// table), and the next pad lights when the robot is on it.
-pub fn step(x: State, action: &[f32]) -> State {
-    let mut next = x;
-    for i in 0..2 {
-        next[i] = (x[i] + action[i].clamp(-SPEED, SPEED)).clamp(0.0, 1.0);
+/// What can differ between pad worlds: the pads' size. Smaller pads are harder for a policy
+/// to touch on its way to a goal, so fewer of BELT's edges do the next task.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct World {
+    /// A pad lights when the robot is nearer its centre than this.
+    pub pad_radius: f32,
+}
+
+impl Default for World {
+    fn default() -> Self {
+        Self {
+            pad_radius: PAD_RADIUS,
+        }
     }
-    let done = next[2] as usize;
-    if done < PADS.len() && dist([next[0], next[1]], PADS[done]) < PAD_RADIUS {
-        next[2] += 1.0;
+}
+
+impl World {
+    /// Check the world: the pads must have a positive radius and not cover each other.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.pad_radius > 0.0 && self.pad_radius <= 0.3) {
+            return Err(LearnError::Config(format!(
+                "pad_radius must be in (0, 0.3] (the pads are 0.7 apart), got {}",
+                self.pad_radius
+            )));
+        }
+        Ok(())
     }
-    next
+
+    /// The simulator's control step: the action moves the robot (clamped to the bounds and
+    /// the table), and the next pad lights when the robot is on it.
+    pub fn step(&self, x: State, action: &[f32]) -> State {
+        let mut next = x;
+        for i in 0..2 {
+            next[i] = (x[i] + action[i].clamp(-SPEED, SPEED)).clamp(0.0, 1.0);
+        }
+        let done = next[2] as usize;
+        if done < PADS.len() && dist([next[0], next[1]], PADS[done]) < self.pad_radius {
+            next[2] += 1.0;
+        }
+        next
+    }
 }
 
 /// Records play into `dir`: a scripted operator heading for random targets at up to full
 /// speed, with noise, and waiting at each until the next is drawn (2% a step); episodes start
 /// at random positions with random pads lit.
-pub fn record_play(dir: &Path, episodes: usize, steps: usize, seed: u64) -> Result<PlaySidecar> {
+pub fn record_play(
+    world: &World,
+    dir: &Path,
+    episodes: usize,
+    steps: usize,
+    seed: u64,
+) -> Result<PlaySidecar> {
     let meta = PlayMeta {
         layout: layout(),
         action_low: vec![-SPEED; 2],
@@ -87,7 +122,7 @@ pub fn record_play(dir: &Path, episodes: usize, steps: usize, seed: u64) -> Resu
         env_version: "pad-world-1".into(),
         seed,
         control_hz: 10.0,
-        generator: None,
+        generator: Some(serde_json::json!({ "pad_radius": world.pad_radius })),
     };
     let mut rng = PlanRng::seed_from_u64(seed);
     let mut w = PlayWriter::create(dir, meta)?;
@@ -104,7 +139,7 @@ pub fn record_play(dir: &Path, episodes: usize, steps: usize, seed: u64) -> Resu
                 ((target[i] - x[i]) * 0.5 + noise).clamp(-SPEED, SPEED)
             });
             w.push_step(&x, &a)?;
-            x = step(x, &a);
+            x = world.step(x, &a);
         }
     }
     w.finish()
@@ -113,6 +148,7 @@ pub fn record_play(dir: &Path, episodes: usize, steps: usize, seed: u64) -> Resu
 /// One rollout of a policy (a GCBC: no latent) in the simulator, through an [`Actor`]: the
 /// states after the start and the actions, row-major.
 pub fn roll(
+    world: &World,
     policy: &Policy,
     from: State,
     goal: &State,
@@ -126,7 +162,7 @@ pub fn roll(
     for _ in 0..steps {
         actor.act(policy, &x, goal, &[], rng, &mut a)?;
         actions.extend(a);
-        x = step(x, &a);
+        x = world.step(x, &a);
         states.push(x);
     }
     Ok((states, actions))
@@ -167,6 +203,7 @@ impl RolloutSettings {
 /// steps, written to `dir` as a rollout folder. Returns the rollouts' end states, BELT's goal
 /// samples.
 pub fn collect_rollouts(
+    world: &World,
     policy: &Policy,
     play: &PlayData,
     dir: &Path,
@@ -210,7 +247,7 @@ pub fn collect_rollouts(
         let start = state_of(play, row)?;
         let goal = state_of(play, goal_row)?;
         let horizon = [32, 64, 96][rng.random_range(0..3)];
-        let (path, actions) = roll(policy, start, &goal, horizon, &mut rng)?;
+        let (path, actions) = roll(world, policy, start, &goal, horizon, &mut rng)?;
         let mut states = start.to_vec();
         states.extend(path.iter().flatten());
         let info = RolloutInfo {
@@ -252,7 +289,12 @@ impl TaskSampler for Goals {
 }
 
 /// The policy in the simulator as a propagator: every state returned.
-pub struct Sim<'a>(pub &'a Policy);
+pub struct Sim<'a> {
+    /// The world the policy acts in.
+    pub world: World,
+    /// The policy.
+    pub policy: &'a Policy,
+}
 
 impl Propagator<State, State> for Sim<'_> {
     fn propagate(
@@ -262,7 +304,8 @@ impl Propagator<State, State> for Sim<'_> {
         steps: u32,
         rng: &mut PlanRng,
     ) -> std::result::Result<Edge<State>, BoxError> {
-        Ok(Edge::trajectory(roll(self.0, *from, goal, steps, rng)?.0))
+        let (states, _) = roll(&self.world, self.policy, *from, goal, steps, rng)?;
+        Ok(Edge::trajectory(states))
     }
 }
 
@@ -324,6 +367,7 @@ pub struct Row {
 /// samples, T ∈ {32, 64, 96}), then executes each plan found `replays` times with the policy
 /// in the simulator (its goals and durations, fresh noise).
 pub fn plan_and_replay<P: Propagator<State, State>>(
+    world: &World,
     policy: &Policy,
     goals: &[State],
     mut propagator: impl FnMut() -> P,
@@ -350,7 +394,7 @@ pub fn plan_and_replay<P: Propagator<State, State>>(
             let mut trajectory = vec![START];
             for (goal, &steps) in plan.solution.tasks.iter().zip(&plan.solution.durations) {
                 let from = *trajectory.last().expect("starts with START");
-                trajectory.extend(roll(policy, from, goal, steps, &mut rng)?.0);
+                trajectory.extend(roll(world, policy, from, goal, steps, &mut rng)?.0);
             }
             row.executions += 1;
             row.successes += u64::from(check_trajectory(&PadsLit, &trajectory));
@@ -362,6 +406,8 @@ pub fn plan_and_replay<P: Propagator<State, State>>(
 /// Settings of [`run`].
 #[derive(Debug, Clone)]
 pub struct LabConfig {
+    /// The world.
+    pub world: World,
     /// Play episodes (of `play_steps` steps each).
     pub play_episodes: usize,
     /// Steps per play episode.
@@ -390,6 +436,7 @@ impl Default for LabConfig {
     /// The settings `crates/learn/tests/own_environment.rs` asserts on.
     fn default() -> Self {
         Self {
+            world: World::default(),
             play_episodes: 40,
             play_steps: 1_000,
             gcbc: TrainConfig {
@@ -443,6 +490,7 @@ impl LabConfig {
     /// Check what the lab's own settings decide before anything is trained (the training
     /// configurations are checked by their trainers).
     pub fn validate(&self) -> Result<()> {
+        self.world.validate()?;
         self.rollouts.validate()?;
         if self.play_episodes == 0 || self.play_steps <= 96 {
             return Err(LearnError::Config(format!(
@@ -505,7 +553,8 @@ fn go(_: &TrainProgress) -> ControlFlow<()> {
 pub fn run(cfg: &LabConfig, work: &Path) -> std::result::Result<LabReport, BoxError> {
     cfg.validate()?;
     let play_dir = work.join("play");
-    record_play(&play_dir, cfg.play_episodes, cfg.play_steps, 3)?;
+    let world = &cfg.world;
+    record_play(world, &play_dir, cfg.play_episodes, cfg.play_steps, 3)?;
     let play = PlayData::load(&play_dir)?;
 
     let report = train_policy(&cfg.gcbc, &play_dir, work.join("gcbc"), go)?;
@@ -518,7 +567,7 @@ pub fn run(cfg: &LabConfig, work: &Path) -> std::result::Result<LabReport, BoxEr
     let policy = Policy::load_for_layout(&report.policy_dir, &layout())?;
 
     let rollouts = work.join("rollouts");
-    let goals = collect_rollouts(&policy, &play, &rollouts, &cfg.rollouts)?;
+    let goals = collect_rollouts(world, &policy, &play, &rollouts, &cfg.rollouts)?;
     let d_pi = RolloutData::load(&rollouts)?;
     let (mut asked, mut lights) = (0usize, 0usize);
     for (episode, info) in d_pi.play.episodes.iter().zip(&d_pi.infos) {
@@ -544,7 +593,10 @@ pub fn run(cfg: &LabConfig, work: &Path) -> std::result::Result<LabReport, BoxEr
     };
     let uniform =
         || -> std::result::Result<Box<dyn Selector>, BoxError> { Ok(Box::new(Uniform::new())) };
-    let sim = || Sim(&policy);
+    let sim = || Sim {
+        world: *world,
+        policy: &policy,
+    };
     let jump = || Jump(&task_model);
     let (seeds, replays) = (cfg.seeds, cfg.replays);
     Ok(LabReport {
@@ -552,10 +604,10 @@ pub fn run(cfg: &LabConfig, work: &Path) -> std::result::Result<LabReport, BoxEr
         d_pi_lit: lights as f64 / goals.len() as f64,
         tdc_accuracy: check.accuracy,
         tdc_within_one: check.within_one,
-        sim_tdc: plan_and_replay(&policy, &goals, sim, tdc, seeds, replays)?,
-        sim_uniform: plan_and_replay(&policy, &goals, sim, uniform, seeds, replays)?,
-        task_tdc: plan_and_replay(&policy, &goals, jump, tdc, seeds, replays)?,
-        task_uniform: plan_and_replay(&policy, &goals, jump, uniform, seeds, replays)?,
+        sim_tdc: plan_and_replay(world, &policy, &goals, sim, tdc, seeds, replays)?,
+        sim_uniform: plan_and_replay(world, &policy, &goals, sim, uniform, seeds, replays)?,
+        task_tdc: plan_and_replay(world, &policy, &goals, jump, tdc, seeds, replays)?,
+        task_uniform: plan_and_replay(world, &policy, &goals, jump, uniform, seeds, replays)?,
     })
 }
 
@@ -565,16 +617,17 @@ mod tests {
 
     #[test]
     fn pads_light_only_in_order_and_stay_lit() {
+        let w = World::default();
         let still = [0.0, 0.0];
         // On the second pad with none lit: nothing lights.
-        assert_eq!(step([0.85, 0.85, 0.0], &still)[2], 0.0);
+        assert_eq!(w.step([0.85, 0.85, 0.0], &still)[2], 0.0);
         // On the first pad: it lights; on the second after it: that lights too.
-        assert_eq!(step([0.15, 0.15, 0.0], &still)[2], 1.0);
-        assert_eq!(step([0.85, 0.85, 1.0], &still)[2], 2.0);
+        assert_eq!(w.step([0.15, 0.15, 0.0], &still)[2], 1.0);
+        assert_eq!(w.step([0.85, 0.85, 1.0], &still)[2], 2.0);
         // Off every pad the lights stay; moves are clamped to SPEED and to the table.
-        let x = step([0.5, 0.5, 2.0], &[1.0, -1.0]);
+        let x = w.step([0.5, 0.5, 2.0], &[1.0, -1.0]);
         assert_eq!(x, [0.5 + SPEED, 0.5 - SPEED, 2.0]);
-        assert_eq!(step([0.999, 0.0, 3.0], &[SPEED, -SPEED]), [1.0, 0.0, 3.0]);
+        assert_eq!(w.step([0.999, 0.0, 3.0], &[SPEED, -SPEED]), [1.0, 0.0, 3.0]);
         // The detector counts the lights, rounding a prediction.
         assert_eq!(
             PadsLit.advance(&0, &START, &[[0.2, 0.2, 0.6], [0.3, 0.3, 0.4]]),
@@ -597,6 +650,7 @@ mod tests {
         bad(|c| c.d_cutoff = 0.0, "d_cutoff");
         bad(|c| c.seeds = 0, "seeds");
         bad(|c| c.noise_scale = f32::NAN, "noise_scale");
+        bad(|c| c.world.pad_radius = 0.0, "pad_radius");
         assert!(LabConfig::default().validate().is_ok());
     }
 }
