@@ -84,8 +84,8 @@ fn lab(args: Args) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     cfg.rollouts.count = args.rollouts;
     cfg.rollouts.any_goal_fraction = args.any_goal_fraction;
     cfg.task_model.components = args.components;
-    let tmp = tempfile::tempdir()?;
-    let work = match &args.work {
+    // A temporary folder only without --work; it is removed when `_tmp` drops.
+    let (work, _tmp) = match &args.work {
         Some(dir) => {
             if dir.exists() && std::fs::read_dir(dir)?.next().is_some() {
                 return Err(format!(
@@ -95,9 +95,12 @@ fn lab(args: Args) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                 .into());
             }
             std::fs::create_dir_all(dir)?;
-            dir.clone()
+            (dir.clone(), None)
         }
-        None => tmp.path().to_path_buf(),
+        None => {
+            let tmp = tempfile::tempdir()?;
+            (tmp.path().to_path_buf(), Some(tmp))
+        }
     };
     let report = pads::run(&cfg, &work)?;
     if args.json {

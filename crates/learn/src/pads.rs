@@ -24,7 +24,7 @@ use crate::data::{
     LayoutInfo, PlayData, PlayMeta, PlaySidecar, PlayWriter, RolloutData, RolloutInfo,
     RolloutSidecar, RolloutWriter,
 };
-use crate::dynamics::{DynamicsConfig, TaskModel, train_task_model};
+use crate::dynamics::{DynamicsConfig, DynamicsScratch, TaskModel, train_task_model};
 use crate::error::{LearnError, Result};
 use crate::model::Arch;
 use crate::policy::{Actor, Policy};
@@ -310,7 +310,20 @@ impl Propagator<State, State> for Sim<'_> {
 }
 
 /// The task model as a propagator: one jump to the edge's end.
-pub struct Jump<'a>(pub &'a TaskModel);
+pub struct Jump<'a> {
+    model: &'a TaskModel,
+    scratch: DynamicsScratch,
+}
+
+impl<'a> Jump<'a> {
+    /// Edges predicted by `model`.
+    pub fn new(model: &'a TaskModel) -> Self {
+        Self {
+            model,
+            scratch: DynamicsScratch::default(),
+        }
+    }
+}
 
 impl Propagator<State, State> for Jump<'_> {
     fn propagate(
@@ -321,7 +334,8 @@ impl Propagator<State, State> for Jump<'_> {
         _rng: &mut PlanRng,
     ) -> std::result::Result<Edge<State>, BoxError> {
         let mut end = [0f32; 3];
-        self.0.predict(from, goal, &[], steps, &mut end)?;
+        self.model
+            .predict_with(from, goal, &[], steps, &mut self.scratch, &mut end)?;
         Ok(Edge::end_only(end))
     }
 }
@@ -587,9 +601,9 @@ pub fn run(cfg: &LabConfig, work: &Path) -> std::result::Result<LabReport, BoxEr
     let task_dir = train_task_model(&cfg.task_model, &rollouts, &work.join("tm"), go)?.model_dir;
     let task_model = TaskModel::load_for_layout(&task_dir, &layout())?;
 
+    let tdc_model = Tdc::load_for_layout(&tdc_dir, &layout())?;
     let tdc = || -> std::result::Result<Box<dyn Selector>, BoxError> {
-        let model = Tdc::load_for_layout(&tdc_dir, &layout())?;
-        Ok(Box::new(TdcCutoff::new(model, cfg.d_cutoff)?))
+        Ok(Box::new(TdcCutoff::new(tdc_model.clone(), cfg.d_cutoff)?))
     };
     let uniform =
         || -> std::result::Result<Box<dyn Selector>, BoxError> { Ok(Box::new(Uniform::new())) };
@@ -597,7 +611,7 @@ pub fn run(cfg: &LabConfig, work: &Path) -> std::result::Result<LabReport, BoxEr
         world: *world,
         policy: &policy,
     };
-    let jump = || Jump(&task_model);
+    let jump = || Jump::new(&task_model);
     let (seeds, replays) = (cfg.seeds, cfg.replays);
     Ok(LabReport {
         d_pi_asked: asked as f64 / goals.len() as f64,
