@@ -20,8 +20,12 @@ pub struct ChainsArgs {
 
 /// Run `belt chains`.
 pub fn run(args: &ChainsArgs) -> Result<()> {
-    if args.length == 0 || args.length > 6 {
-        bail!("--length {} is out of range; accepted: 1 to 6", args.length);
+    if args.length == 0 || args.length > symbolic::MAX_ENUMERATED_LENGTH {
+        bail!(
+            "--length {} is out of range; accepted: 1 to {}",
+            args.length,
+            symbolic::MAX_ENUMERATED_LENGTH
+        );
     }
     let all = chains(args.length);
     if args.list {

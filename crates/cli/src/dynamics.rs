@@ -24,7 +24,7 @@ pub enum Which<'a> {
 /// Run `belt train task-model` / `belt train action-model`.
 pub fn train(which: Which<'_>, common: &TrainCommon) -> Result<()> {
     let cfg: DynamicsConfig = common.config(|c: &mut DynamicsConfig, seed, steps| {
-        c.seed = seed;
+        c.seed = seed.unwrap_or(c.seed);
         c.steps = steps.unwrap_or(c.steps);
     })?;
     let out = &common.out;

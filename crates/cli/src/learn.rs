@@ -152,9 +152,9 @@ pub(crate) struct TrainCommon {
     /// Optimiser steps (default: the configuration's).
     #[arg(long)]
     steps: Option<usize>,
-    /// Seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seed (default: the configuration's `seed`, or 0).
+    #[arg(long)]
+    seed: Option<u64>,
     /// A TOML file with configuration fields overriding the defaults.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -164,10 +164,11 @@ pub(crate) struct TrainCommon {
 }
 
 impl TrainCommon {
-    /// The configuration file's values (or the defaults), with `--seed` and `--steps` applied.
+    /// The configuration file's values (or the defaults), with `--seed` and `--steps` applied
+    /// where given: a flag overrides the file, the file the defaults.
     pub(crate) fn config<T: serde::de::DeserializeOwned + Default>(
         &self,
-        set: impl FnOnce(&mut T, u64, Option<usize>),
+        set: impl FnOnce(&mut T, Option<u64>, Option<usize>),
     ) -> Result<T> {
         if self.steps == Some(0) {
             bail!("--steps 0 trains nothing; give at least 1");
@@ -204,9 +205,9 @@ enum TrainWhat {
     },
     /// Train the goal-conditioned policy on play data.
     Policy {
-        /// Architecture.
-        #[arg(long, value_enum, default_value = "lmp")]
-        arch: ArchArg,
+        /// Architecture (default: the configuration's `arch`, or lmp).
+        #[arg(long, value_enum)]
+        arch: Option<ArchArg>,
         /// Play data folders (from `belt play`, `belt corrections`), comma separated; their
         /// episodes are pooled.
         #[arg(long, value_delimiter = ',', required = true)]
@@ -245,6 +246,19 @@ fn read_config<T: serde::de::DeserializeOwned + Default>(path: Option<&PathBuf>)
     }
 }
 
+/// The policy's training configuration: the file's (or the defaults), then the flags given.
+fn policy_config(arch: Option<ArchArg>, common: &TrainCommon) -> Result<TrainConfig> {
+    common.config(|c: &mut TrainConfig, seed, steps| {
+        c.arch = match arch {
+            Some(ArchArg::Lmp) => Arch::Lmp,
+            Some(ArchArg::Gcbc) => Arch::Gcbc,
+            None => c.arch,
+        };
+        c.seed = seed.unwrap_or(c.seed);
+        c.steps = steps.unwrap_or(c.steps);
+    })
+}
+
 /// Run `belt train`.
 pub fn train(args: &TrainArgs) -> Result<()> {
     match &args.what {
@@ -256,7 +270,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
         }
         TrainWhat::Tdc { data, common } => {
             let cfg: TdcConfig = common.config(|c: &mut TdcConfig, seed, steps| {
-                c.seed = seed;
+                c.seed = seed.unwrap_or(c.seed);
                 c.steps = steps.unwrap_or(c.steps);
             })?;
             let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
@@ -275,14 +289,7 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             })
         }
         TrainWhat::Policy { arch, data, common } => {
-            let cfg: TrainConfig = common.config(|c: &mut TrainConfig, seed, steps| {
-                c.arch = match arch {
-                    ArchArg::Lmp => Arch::Lmp,
-                    ArchArg::Gcbc => Arch::Gcbc,
-                };
-                c.seed = seed;
-                c.steps = steps.unwrap_or(c.steps);
-            })?;
+            let cfg = policy_config(*arch, common)?;
             let out = &common.out;
             let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
             let names = || {
@@ -773,4 +780,40 @@ pub fn tdc(args: &TdcArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[arg(long, value_enum)]
+        arch: Option<ArchArg>,
+        #[command(flatten)]
+        common: TrainCommon,
+    }
+
+    fn config(file: &str, flags: &[&str]) -> TrainConfig {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("train.toml");
+        std::fs::write(&path, file).unwrap();
+        let mut args = vec!["belt", "--out", "x", "--config", path.to_str().unwrap()];
+        args.extend_from_slice(flags);
+        let cli = Cli::parse_from(args);
+        policy_config(cli.arch, &cli.common).unwrap()
+    }
+
+    #[test]
+    fn the_configuration_file_holds_where_no_flag_is_given_and_a_flag_overrides_it() {
+        let file = "arch = \"gcbc\"\nseed = 5\nsteps = 7\n";
+        let c = config(file, &[]);
+        assert_eq!((c.arch, c.seed, c.steps), (Arch::Gcbc, 5, 7));
+        let c = config(file, &["--arch", "lmp", "--seed", "2", "--steps", "3"]);
+        assert_eq!((c.arch, c.seed, c.steps), (Arch::Lmp, 2, 3));
+        let c = config("", &[]);
+        let d = TrainConfig::default();
+        assert_eq!((c.arch, c.seed, c.steps), (d.arch, d.seed, d.steps));
+    }
 }

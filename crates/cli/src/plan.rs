@@ -516,8 +516,12 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         )
     });
     let models = args.models.load(need_tdc)?;
-    if args.length == 0 {
-        bail!("--length 0 has no tasks to plan; give at least 1 (the paper: 4)");
+    let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
+    if args.length == 0 || args.length > max {
+        bail!(
+            "--length {} is out of range; accepted: 1 to {max} (the paper: 4; longer chains are too many to enumerate)",
+            args.length
+        );
     }
     let chains = select_chains(args.length, count, args.seed);
     if chains.is_empty() {
@@ -546,6 +550,13 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         bar.set_message(format!("{} {}", r.method, r.chain));
     })?;
     bar.finish_and_clear();
+    if summary.cut_bytes > 0 {
+        eprintln!(
+            "{}: cut a partly written last line ({} bytes, left by an interrupted run) before appending",
+            args.out.display(),
+            summary.cut_bytes
+        );
+    }
     println!(
         "{} (method, chain) pairs run, {} already in {}",
         summary.ran,

@@ -238,8 +238,9 @@ pub fn run(args: &SkillsArgs) -> Result<()> {
             seed,
             json,
         } => {
-            if *count == 0 || *length == 0 || *length > 6 {
-                bail!("need --count ≥ 1 and --length in 1..=6 (got {count}, {length})");
+            let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
+            if *count == 0 || *length == 0 || *length > max {
+                bail!("need --count ≥ 1 and --length in 1..={max} (got {count}, {length})");
             }
             let report = chains_check(*count, *length, *seed)?;
             let rate = report.successes as f64 / report.trials.max(1) as f64;

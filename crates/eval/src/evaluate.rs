@@ -2,7 +2,8 @@
 //!
 //! Every (method, chain) pair gives one [`EvalRecord`], appended to a JSONL file and flushed
 //! as soon as it is done, so a killed run loses at most the pairs in flight: [`run_eval`] reads
-//! the file first, drops a partly written last line, and skips every pair already recorded.
+//! the file first, drops a partly written last line, refuses records made with another policy,
+//! chain length or settings ([`run_settings`]), and skips every pair already recorded.
 //! `shard = (k, n)` keeps the chains at positions `p` with `p % n == k`, for job arrays;
 //! shards write separate files and [`read_records`] merges any number of them.
 
@@ -307,6 +308,11 @@ pub struct EvalRecord {
     /// the field existed). A rerun into the same file must use the same policy.
     #[serde(default)]
     pub policy: Option<String>,
+    /// The run's settings ([`run_settings`]: seed, replays, planner and baseline settings,
+    /// the TDC and goal samples used; absent in records written before the field existed).
+    /// A rerun into the same file must use the same settings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settings: Option<serde_json::Value>,
     /// Mean replans per execution, for a method that replans (`+replan<r>`; written only
     /// there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -393,6 +399,7 @@ pub fn run_one(
         edges_by_tasks_done: None,
         tree_shape: None,
         policy: Some(models.policy.config().weights_hash.clone()),
+        settings: Some(run_settings(models, cfg)),
     };
     let policy = &models.policy;
     match *method {
@@ -520,19 +527,168 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
     Ok(out)
 }
 
-/// Cuts a partly written last line off `path` (left by a killed run) so appends start clean.
-fn trim_partial_line(path: &Path) -> Result<()> {
+/// The settings a record is made with, beyond its method and chain: a rerun into the same
+/// results file must match them, or its records would mix runs (a smoke test's 50 samples
+/// with the real run's 2,500). The policy is checked by its own field.
+pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
+    serde_json::json!({
+        "seed": cfg.seed,
+        "replays": cfg.replays,
+        "cem_iterations": cfg.cem_iterations,
+        "planner": cfg.planner,
+        "goal_run": cfg.goal_run,
+        "tdc": models.tdc.as_ref().map(|t| t.config().weights_hash.clone()),
+        "goals": {
+            "source": models.goals.source,
+            "seed": models.goals.seed,
+            "count": models.goals.goals.len(),
+            "completions": models.goals.completions,
+        },
+    })
+}
+
+/// Whether `line` is the start of a line [`run_eval`] writes (serde writes `method` first).
+fn starts_like_a_record(line: &[u8]) -> bool {
+    line.starts_with(b"{\"method\":")
+}
+
+/// What [`read_for_append`] found at the end of a results file, to mend before appending.
+enum LastLine {
+    /// The file ends with a newline (or is empty).
+    Complete,
+    /// A whole record without its newline: the newline is added.
+    NoNewline,
+    /// The start of a record that a killed run left half written: the file is cut to `keep`
+    /// bytes.
+    Torn { keep: usize },
+}
+
+/// Reads `path`, an existing results file, for appending, changing nothing: its records and
+/// what its last line needs.
+///
+/// Every complete line must be a record, or the file is refused (it is not a results file, or
+/// it is damaged). A last line without its newline is either a whole record or the start of
+/// one that a killed run left half written; anything else is refused.
+fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
+    let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let not_results = |reason: String| EvalError::Format {
+        path: path.to_path_buf(),
+        reason: format!(
+            "{reason}; it is not a results file of `belt eval` (one JSON record per line), \
+             and was left as it is: give another --out"
+        ),
+    };
+    let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
+    let keep = if text.is_empty() || text.ends_with('\n') {
+        text.len()
+    } else {
+        text.rfind('\n').map_or(0, |i| i + 1)
+    };
+    let mut records = Vec::new();
+    for (i, line) in text[..keep].lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let r = serde_json::from_str::<EvalRecord>(line)
+            .map_err(|e| not_results(format!("line {}: {e}", i + 1)))?;
+        records.push(r);
+    }
+    let last = &text[keep..];
+    if last.is_empty() {
+        return Ok((records, LastLine::Complete));
+    }
+    if let Ok(r) = serde_json::from_str::<EvalRecord>(last) {
+        records.push(r);
+        return Ok((records, LastLine::NoNewline));
+    }
+    if !starts_like_a_record(last.as_bytes())
+        || serde_json::from_str::<serde_json::Value>(last).is_ok()
+    {
+        let line = text[..keep].lines().count() + 1;
+        return Err(not_results(format!(
+            "line {line} is neither a record nor the start of one"
+        )));
+    }
+    Ok((records, LastLine::Torn { keep }))
+}
+
+/// Mends the end of `path` as [`read_for_append`] found it; returns the bytes cut.
+fn mend_last_line(path: &Path, last: LastLine) -> Result<usize> {
     let io = |source| EvalError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let bytes = std::fs::read(path).map_err(io)?;
-    if bytes.is_empty() || bytes.ends_with(b"\n") {
-        return Ok(());
+    match last {
+        LastLine::Complete => Ok(0),
+        LastLine::NoNewline => {
+            let mut f = OpenOptions::new().append(true).open(path).map_err(io)?;
+            f.write_all(b"\n").map_err(io)?;
+            Ok(0)
+        }
+        LastLine::Torn { keep } => {
+            let len = std::fs::metadata(path).map_err(io)?.len();
+            let f = OpenOptions::new().write(true).open(path).map_err(io)?;
+            f.set_len(keep as u64).map_err(io)?;
+            Ok(len as usize - keep)
+        }
     }
-    let keep = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    let f = OpenOptions::new().write(true).open(path).map_err(io)?;
-    f.set_len(keep as u64).map_err(io)
+}
+
+/// Refuses to resume into records made otherwise than this run would make them.
+fn check_resumable(
+    path: &Path,
+    records: &[EvalRecord],
+    models: &Models,
+    cfg: &EvalConfig,
+    chains: &[(usize, Vec<Task>)],
+) -> Result<()> {
+    let refuse = |reason: String| EvalError::Format {
+        path: path.to_path_buf(),
+        reason: format!("{reason}; resuming would mix runs: give another --out or remove the file"),
+    };
+    let hash = &models.policy.config().weights_hash;
+    if let Some(r) = records.iter().find(|r| r.policy.as_ref() != Some(hash)) {
+        return Err(refuse(format!(
+            "its results come from another policy (weights hash {}, this run's {hash})",
+            r.policy.as_deref().unwrap_or("not recorded")
+        )));
+    }
+    let lengths: BTreeSet<usize> = chains.iter().map(|(_, t)| t.len()).collect();
+    if let Some(r) = records.iter().find(|r| !lengths.contains(&r.length)) {
+        return Err(refuse(format!(
+            "it holds Chain-{} results and this run's chains have length {} (one length per \
+             results file)",
+            r.length,
+            lengths
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    let want = run_settings(models, cfg);
+    for r in records {
+        match &r.settings {
+            None => {
+                return Err(refuse(format!(
+                    "its record of {} on chain {} was written before `belt eval` recorded its \
+                     settings, so whether they match this run's cannot be told",
+                    r.method, r.chain_index
+                )));
+            }
+            Some(have) if *have != want => {
+                return Err(refuse(format!(
+                    "its results were made with other settings ({})",
+                    crate::resume::differing_fields(have, &want)
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
 }
 
 /// What [`run_eval`] did.
@@ -542,6 +698,9 @@ pub struct EvalSummary {
     pub skipped: usize,
     /// Pairs run now.
     pub ran: usize,
+    /// Bytes of a partly written last line (a killed run's) cut off the file before appending.
+    #[serde(default)]
+    pub cut_bytes: usize,
 }
 
 /// Runs every (method, chain) pair of the shard not yet in `out`, in parallel, appending one
@@ -563,20 +722,11 @@ pub fn run_eval(
             accepted: "k/n with 0 <= k < n",
         });
     }
+    let mut cut_bytes = 0;
     let done: BTreeSet<(String, usize, usize)> = if out.exists() {
-        trim_partial_line(out)?;
-        let records = read_records(&[out])?;
-        let hash = &models.policy.config().weights_hash;
-        if let Some(r) = records.iter().find(|r| r.policy.as_ref() != Some(hash)) {
-            return Err(EvalError::Format {
-                path: out.to_path_buf(),
-                reason: format!(
-                    "its results come from another policy (weights hash {}, this run's {hash}); \
-                     resuming would mix models: give another --out or remove the file",
-                    r.policy.as_deref().unwrap_or("not recorded")
-                ),
-            });
-        }
+        let (records, last) = read_for_append(out)?;
+        check_resumable(out, &records, models, cfg, chains)?;
+        cut_bytes = mend_last_line(out, last)?;
         records
             .into_iter()
             .map(|r| (r.method, r.length, r.chain_index))
@@ -634,5 +784,9 @@ pub fn run_eval(
             on_done(&rec);
             Ok(())
         })?;
-    Ok(EvalSummary { skipped, ran })
+    Ok(EvalSummary {
+        skipped,
+        ran,
+        cut_bytes,
+    })
 }

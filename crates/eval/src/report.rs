@@ -916,6 +916,7 @@ mod tests {
             cost: None,
             search_size: None,
             policy: None,
+            settings: None,
             replans: None,
             nodes_by_tasks_done: None,
             edges_by_tasks_done: None,

@@ -68,7 +68,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// The fields in which two job descriptions differ, as dotted paths into nested objects
 /// (`settings.seed: 1 there, 2 now`), for the error message.
-fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> String {
+pub(crate) fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> String {
     fn walk(
         prefix: &str,
         a: Option<&serde_json::Value>,

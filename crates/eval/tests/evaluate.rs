@@ -352,7 +352,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     std::fs::write(&out, format!("{first}{torn}")).unwrap();
     // The rerun skips the four recorded pairs, drops the torn line and runs the rest.
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
-    assert_eq!((s.skipped, s.ran), (4, 2));
+    assert_eq!((s.skipped, s.ran, s.cut_bytes), (4, 2, torn.len()));
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.starts_with(&first), "recorded lines were rewritten");
     let recs = read_records(&[&out]).unwrap();
@@ -380,6 +380,48 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         .to_string();
     assert!(e.contains("another policy"), "{e}");
     assert_eq!(std::fs::read_to_string(&stale).unwrap(), other);
+    // Nor records made with other settings (a smoke test's into the real run's file), or of
+    // another chain length: the error names what differs, the file is untouched.
+    let more = EvalConfig {
+        replays: 3,
+        ..cfg.clone()
+    };
+    let e = run_eval(&methods, &chains, (0, 1), &m, &more, &out, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("replays: 2 there, 3 now"), "{e}");
+    let longer = select_chains(3, Some(1), 4);
+    let e = run_eval(&methods, &longer, (0, 1), &m, &cfg, &out, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("Chain-4") && e.contains("length 3"), "{e}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+    // A whole last record without its newline is kept (the newline is added), not cut.
+    let unended = dir.path().join("unended.jsonl");
+    std::fs::write(&unended, text.trim_end()).unwrap();
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &unended, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.ran, s.cut_bytes), (6, 0, 0));
+    assert_eq!(std::fs::read_to_string(&unended).unwrap(), text);
+    // A file that is not a results file (a plan given as --out by mistake) is refused as it
+    // is, not cut.
+    let plan = dir.path().join("plan.json");
+    let plan_text = "{\n  \"chain\": \"open_drawer\",\n  \"cost\": 96\n}";
+    std::fs::write(&plan, plan_text).unwrap();
+    let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &plan, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a results file"), "{e}");
+    assert_eq!(std::fs::read_to_string(&plan).unwrap(), plan_text);
+    let one_line = dir.path().join("one-line.json");
+    std::fs::write(&one_line, "{\"chain\":\"open_drawer\"}").unwrap();
+    let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &one_line, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a results file"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(&one_line).unwrap(),
+        "{\"chain\":\"open_drawer\"}"
+    );
     // Shards partition the chains.
     let a = dir.path().join("a.jsonl");
     let b = dir.path().join("b.jsonl");

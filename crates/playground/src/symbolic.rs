@@ -116,6 +116,10 @@ use crate::task::{Task, TaskFamily};
 /// The number of Chain-4 chains the paper reports (Section 4, "Long-horizon evaluation").
 pub const PAPER_CHAIN4_COUNT: usize = 925;
 
+/// The longest chains [`chains`] is asked to enumerate from the command line: Chain-6 has
+/// millions of chains, and every length beyond multiplies them by about ten.
+pub const MAX_ENUMERATED_LENGTH: usize = 6;
+
 /// The desk drawer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
