@@ -557,6 +557,14 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             summary.cut_bytes
         );
     }
+    if summary.unchecked > 0 {
+        eprintln!(
+            "{}: {} of its records were written before records carried their run's settings; \
+             they were taken to match this run's",
+            args.out.display(),
+            summary.unchecked
+        );
+    }
     println!(
         "{} (method, chain) pairs run, {} already in {}",
         summary.ran,

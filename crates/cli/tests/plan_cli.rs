@@ -123,7 +123,9 @@ fn bad_planning_input_is_a_clear_error() {
     std::fs::write(&junk, "{\"not\": \"a plan\"}").unwrap();
     let r = tmp.path().join("r.jsonl");
     let r = r.to_str().unwrap();
-    let cases: [(&[&str], &str); 6] = [
+    let none = tmp.path().join("none");
+    let none = none.to_str().unwrap();
+    let cases: [(&[&str], &str); 9] = [
         (
             &["plan", "--chain", "open_drawer", "--model", "quantum"],
             "sim, task or action",
@@ -139,6 +141,27 @@ fn bad_planning_input_is_a_clear_error() {
             "--chains 0 runs nothing",
         ),
         (&["execute", junk.to_str().unwrap()], "not a plan"),
+        // `belt train --out X` keeps the model in X/<kind>: the error names that folder.
+        (
+            &["plan", "--chain", "open_drawer", "--tdc", "models"],
+            "models/tdc has: give that folder",
+        ),
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--model",
+                "task",
+                "--task-model",
+                none,
+            ],
+            "does not exist; give one with --task-model",
+        ),
+        (
+            &["eval", "--length", "7", "--out", r],
+            "--length 7 is out of range; accepted: 1 to 6",
+        ),
     ];
     for (args, want) in cases {
         let out = belt(args);

@@ -1,7 +1,7 @@
 //! Edges from the learned models (paper §3.3): the task model jumps to an edge's end state in
 //! one call; the action model is rolled out step by step under the policy's actions.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use belt_core::{BoxError, Edge, PlanRng, Propagator};
@@ -113,6 +113,8 @@ pub struct LearnedModels {
     pub task: Option<TaskModel>,
     /// The action model, if its folder exists.
     pub action: Option<ActionModel>,
+    /// The folders they were looked for in, for the error when a method needs a missing one.
+    pub dirs: Option<(PathBuf, PathBuf)>,
 }
 
 impl LearnedModels {
@@ -128,7 +130,11 @@ impl LearnedModels {
             .is_dir()
             .then(|| crate::layout::load_action_model(action_dir))
             .transpose()?;
-        Ok(Self { task, action })
+        Ok(Self {
+            task,
+            action,
+            dirs: Some((task_dir.to_path_buf(), action_dir.to_path_buf())),
+        })
     }
 }
 
@@ -138,18 +144,31 @@ impl LearnedEdges for LearnedModels {
         kind: ModelKind,
         policy: Arc<Policy>,
     ) -> Result<Box<dyn Propagator<PgState, PgTask>>> {
-        let missing = |what: &'static str| EvalError::Parameter {
-            name: "model",
-            value: what.into(),
-            accepted: "a model whose folder exists (see `make models` and --task-model / --action-model)",
+        let missing = |what: &str, dir: Option<&PathBuf>, flag: &str| {
+            EvalError::MissingModel(match dir {
+                Some(dir) => format!(
+                    "the {what} model is needed and its folder {} does not exist; give one \
+                     with {flag} (the committed one is models/{what}-model; `make models` \
+                     trains it)",
+                    dir.display()
+                ),
+                None => format!("the {what} model is needed and none was loaded"),
+            })
         };
+        let dirs = self.dirs.as_ref();
         match kind {
             ModelKind::Task => {
-                let m = self.task.clone().ok_or_else(|| missing("task"))?;
+                let m = self
+                    .task
+                    .clone()
+                    .ok_or_else(|| missing("task", dirs.map(|d| &d.0), "--task-model"))?;
                 Ok(Box::new(TaskModelPropagator::new(m, policy)))
             }
             ModelKind::Action => {
-                let m = self.action.clone().ok_or_else(|| missing("action"))?;
+                let m = self
+                    .action
+                    .clone()
+                    .ok_or_else(|| missing("action", dirs.map(|d| &d.1), "--action-model"))?;
                 Ok(Box::new(ActionModelPropagator::new(m, policy)))
             }
             ModelKind::Sim => Err(EvalError::Parameter {

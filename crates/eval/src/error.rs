@@ -81,6 +81,10 @@ pub enum EvalError {
     /// Bad planner settings.
     #[error(transparent)]
     Config(#[from] belt_core::ConfigError),
+    /// A method needs a learned model that was not found (the message names the folder and
+    /// the flag).
+    #[error("{0}")]
+    MissingModel(String),
     /// A propagator failed outside the planner (e.g. in a CEM rollout).
     #[error("propagating an edge failed: {0}")]
     Propagate(String),

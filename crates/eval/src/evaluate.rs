@@ -637,14 +637,15 @@ fn mend_last_line(path: &Path, last: LastLine) -> Result<usize> {
     }
 }
 
-/// Refuses to resume into records made otherwise than this run would make them.
+/// Refuses to resume into records made otherwise than this run would make them; returns how
+/// many records could not be checked (written before records carried their settings).
 fn check_resumable(
     path: &Path,
     records: &[EvalRecord],
     models: &Models,
     cfg: &EvalConfig,
     chains: &[(usize, Vec<Task>)],
-) -> Result<()> {
+) -> Result<usize> {
     let refuse = |reason: String| EvalError::Format {
         path: path.to_path_buf(),
         reason: format!("{reason}; resuming would mix runs: give another --out or remove the file"),
@@ -670,15 +671,10 @@ fn check_resumable(
         )));
     }
     let want = run_settings(models, cfg);
+    let mut unchecked = 0;
     for r in records {
         match &r.settings {
-            None => {
-                return Err(refuse(format!(
-                    "its record of {} on chain {} was written before `belt eval` recorded its \
-                     settings, so whether they match this run's cannot be told",
-                    r.method, r.chain_index
-                )));
-            }
+            None => unchecked += 1,
             Some(have) if *have != want => {
                 return Err(refuse(format!(
                     "its results were made with other settings ({})",
@@ -688,7 +684,7 @@ fn check_resumable(
             Some(_) => {}
         }
     }
-    Ok(())
+    Ok(unchecked)
 }
 
 /// What [`run_eval`] did.
@@ -701,6 +697,10 @@ pub struct EvalSummary {
     /// Bytes of a partly written last line (a killed run's) cut off the file before appending.
     #[serde(default)]
     pub cut_bytes: usize,
+    /// Records skipped whose settings could not be checked against this run's: written
+    /// before records carried them ([`EvalRecord::settings`]).
+    #[serde(default)]
+    pub unchecked: usize,
 }
 
 /// Runs every (method, chain) pair of the shard not yet in `out`, in parallel, appending one
@@ -722,10 +722,10 @@ pub fn run_eval(
             accepted: "k/n with 0 <= k < n",
         });
     }
-    let mut cut_bytes = 0;
+    let (mut cut_bytes, mut unchecked) = (0, 0);
     let done: BTreeSet<(String, usize, usize)> = if out.exists() {
         let (records, last) = read_for_append(out)?;
-        check_resumable(out, &records, models, cfg, chains)?;
+        unchecked = check_resumable(out, &records, models, cfg, chains)?;
         cut_bytes = mend_last_line(out, last)?;
         records
             .into_iter()
@@ -788,5 +788,6 @@ pub fn run_eval(
         skipped,
         ran,
         cut_bytes,
+        unchecked,
     })
 }

@@ -396,6 +396,19 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         .to_string();
     assert!(e.contains("Chain-4") && e.contains("length 3"), "{e}");
     assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+    // Records written before they carried their settings are taken to match, and counted.
+    let legacy = dir.path().join("legacy.jsonl");
+    let old: String = text
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("settings").unwrap();
+            format!("{v}\n")
+        })
+        .collect();
+    std::fs::write(&legacy, &old).unwrap();
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &legacy, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.ran, s.unchecked), (6, 0, 6));
     // A whole last record without its newline is kept (the newline is added), not cut.
     let unended = dir.path().join("unended.jsonl");
     std::fs::write(&unended, text.trim_end()).unwrap();

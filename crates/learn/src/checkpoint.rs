@@ -124,7 +124,7 @@ pub fn check_action_bounds(
 /// Reads and parses `policy.json` of a checkpoint folder.
 pub fn read_config(dir: &Path) -> Result<CheckpointConfig> {
     let path = dir.join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+    let text = crate::error::read_model_file(dir, CONFIG_FILE, "policy")?;
     serde_json::from_str(&text).map_err(|source| LearnError::Json { path, source })
 }
 

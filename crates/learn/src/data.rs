@@ -345,6 +345,30 @@ pub struct PlayData {
     pub episodes: Vec<Range<usize>>,
 }
 
+/// The error for a data folder without its sidecar `file`, saying why: the folder is missing,
+/// a file, of another kind, or an unfinished run's.
+fn missing_sidecar(dir: &Path, file: &str, kind: &'static str, writers: &str) -> LearnError {
+    let problem = if !dir.exists() {
+        format!("it does not exist; give a folder written by {writers}")
+    } else if !dir.is_dir() {
+        format!("it is a file; give a folder written by {writers}")
+    } else if dir.join("partial").is_dir() {
+        format!(
+            "it has no `{file}` but an unfinished run's partial/; rerun the command that \
+             started it to finish it"
+        )
+    } else if file != SIDECAR_FILE && dir.join(SIDECAR_FILE).is_file() {
+        format!("it has play data but no `{file}`; give a folder written by {writers}")
+    } else {
+        format!("it has no `{file}`; give a folder written by {writers}")
+    };
+    LearnError::MissingSidecar {
+        dir: dir.to_path_buf(),
+        kind,
+        problem,
+    }
+}
+
 impl PlayData {
     /// Reads and validates a folder written by [`PlayWriter`]: the sidecar must exist and
     /// parse, the data hash, row count and columns must match it, and rows must be grouped by
@@ -353,9 +377,12 @@ impl PlayData {
         let dir = dir.as_ref();
         let side_path = dir.join(SIDECAR_FILE);
         if !side_path.is_file() {
-            return Err(LearnError::MissingSidecar {
-                dir: dir.to_path_buf(),
-            });
+            return Err(missing_sidecar(
+                dir,
+                SIDECAR_FILE,
+                "play-data",
+                "`belt play`, `belt corrections` or `belt rollouts` (PlayWriter::finish)",
+            ));
         }
         let text = std::fs::read_to_string(&side_path).map_err(io_err(&side_path))?;
         let sidecar: PlaySidecar =
@@ -811,13 +838,16 @@ impl RolloutData {
     /// Reads and validates a folder written by [`RolloutWriter`].
     pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
         let dir = dir.as_ref();
-        let play = PlayData::load(dir)?;
         let side_path = dir.join(ROLLOUT_SIDECAR_FILE);
         if !side_path.is_file() {
-            return Err(LearnError::MissingSidecar {
-                dir: dir.to_path_buf(),
-            });
+            return Err(missing_sidecar(
+                dir,
+                ROLLOUT_SIDECAR_FILE,
+                "D_π rollouts",
+                "`belt rollouts` (RolloutWriter::finish)",
+            ));
         }
+        let play = PlayData::load(dir)?;
         let text = std::fs::read_to_string(&side_path).map_err(io_err(&side_path))?;
         let sidecar: RolloutSidecar =
             serde_json::from_str(&text).map_err(|source| LearnError::Json {

@@ -335,7 +335,7 @@ pub struct DynamicsCheckpointConfig {
 /// Reads and parses the config file of a task- or action-model folder, checking its kind.
 pub fn read_dynamics_config(dir: &Path, kind: DynamicsKind) -> Result<DynamicsCheckpointConfig> {
     let path = dir.join(kind.files().1);
-    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+    let text = crate::error::read_model_file(dir, kind.files().1, kind.noun())?;
     let cfg: DynamicsCheckpointConfig =
         serde_json::from_str(&text).map_err(|source| LearnError::Json {
             path: path.clone(),

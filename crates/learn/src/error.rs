@@ -1,6 +1,6 @@
 //! The one error type of the crate.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything that can go wrong while reading play data, training or loading a policy.
 ///
@@ -16,13 +16,27 @@ pub enum LearnError {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// A play-data folder has no `play.json` sidecar.
-    #[error(
-        "play-data folder {dir} has no sidecar `play.json` (was it written by PlayWriter::finish?)"
-    )]
+    /// A data folder lacks its sidecar: the folder is missing, not a folder, of another kind,
+    /// or an unfinished run's.
+    #[error("{dir} is not a {kind} folder: {problem}")]
     MissingSidecar {
         /// The folder that was given.
         dir: PathBuf,
+        /// What it should be: "play-data" (`play.json`) or "D_π rollouts" (`rollouts.json`).
+        kind: &'static str,
+        /// What is wrong with it, and what is accepted.
+        problem: String,
+    },
+    /// A model folder lacks its configuration file: it does not exist, is a file, or is the
+    /// output folder of `belt train` (which keeps the model one level down).
+    #[error("{dir} is not a {what} folder: {problem}")]
+    NotAModel {
+        /// The folder that was given.
+        dir: PathBuf,
+        /// The model it should hold ("policy", "TDC", "task model", ...).
+        what: &'static str,
+        /// What is wrong with it, and what is accepted.
+        problem: String,
     },
     /// A JSON file (sidecar, checkpoint config) does not parse.
     #[error("cannot parse JSON file {path}: {source}")]
@@ -204,6 +218,43 @@ pub enum LearnError {
 
 /// Shorthand for this crate's results.
 pub type Result<T, E = LearnError> = std::result::Result<T, E>;
+
+/// Reads the configuration `file` of a model folder `dir` holding a `what`, or says why the
+/// folder is not one: it does not exist, is a file, or keeps the model in a subfolder (the
+/// output folder of `belt train`, whose model is `<out>/<kind>`), naming the subfolder.
+pub(crate) fn read_model_file(dir: &Path, file: &str, what: &'static str) -> Result<String> {
+    let path = dir.join(file);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => Ok(text),
+        Err(source) if source.kind() == std::io::ErrorKind::NotFound || !dir.is_dir() => {
+            let problem = if !dir.exists() {
+                "it does not exist".to_string()
+            } else if !dir.is_dir() {
+                "it is a file".to_string()
+            } else {
+                let inner: Vec<String> = std::fs::read_dir(dir)
+                    .into_iter()
+                    .flatten()
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.join(file).is_file())
+                    .map(|p| p.display().to_string())
+                    .collect();
+                match inner.as_slice() {
+                    [] => format!("it has no `{file}`"),
+                    [one] => format!("it has no `{file}`, but {one} has: give that folder"),
+                    many => format!("it has no `{file}`, but these have: {}", many.join(", ")),
+                }
+            };
+            Err(LearnError::NotAModel {
+                dir: dir.to_path_buf(),
+                what,
+                problem,
+            })
+        }
+        Err(source) => Err(LearnError::Io { path, source }),
+    }
+}
 
 pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> LearnError {
     let path = path.into();

@@ -252,7 +252,7 @@ pub struct TdcCheckpointConfig {
 /// Reads and parses `tdc.json` of a TDC folder.
 pub fn read_tdc_config(dir: &Path) -> Result<TdcCheckpointConfig> {
     let path = dir.join(TDC_CONFIG_FILE);
-    let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+    let text = crate::error::read_model_file(dir, TDC_CONFIG_FILE, "TDC")?;
     serde_json::from_str(&text).map_err(|source| LearnError::Json { path, source })
 }
 

@@ -2,7 +2,7 @@
 
 use belt_learn::data::{DATA_FILE, SIDECAR_FILE};
 use belt_learn::synthetic;
-use belt_learn::{LearnError, PlayData, PlayWriter};
+use belt_learn::{LearnError, PlayData, PlayWriter, RolloutData};
 
 #[test]
 fn round_trip_preserves_values_and_episodes() {
@@ -43,8 +43,23 @@ fn missing_sidecar_is_a_clear_error() {
     synthetic::write_reaching_play(dir.path(), 2, 10, 5, 1).unwrap();
     std::fs::remove_file(dir.path().join(SIDECAR_FILE)).unwrap();
     let err = PlayData::load(dir.path()).unwrap_err();
-    assert!(matches!(&err, LearnError::MissingSidecar { dir: d } if d == dir.path()));
+    assert!(matches!(&err, LearnError::MissingSidecar { dir: d, .. } if d == dir.path()));
     assert!(err.to_string().contains("play.json"), "{err}");
+    // The message says what is wrong with the folder: play data given as D_π, a folder that
+    // does not exist, a file.
+    synthetic::write_reaching_play(dir.path(), 2, 10, 5, 1).unwrap();
+    let err = RolloutData::load(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("has play data but no `rollouts.json`"),
+        "{err}"
+    );
+    let gone = dir.path().join("gone");
+    let err = PlayData::load(&gone).unwrap_err().to_string();
+    assert!(err.contains("does not exist"), "{err}");
+    let err = RolloutData::load(dir.path().join(SIDECAR_FILE))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("it is a file"), "{err}");
 }
 
 #[test]
