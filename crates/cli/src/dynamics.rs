@@ -238,6 +238,9 @@ pub fn action_model(args: &ActionModelArgs) -> Result<()> {
         fresh,
         json,
     } = &args.what;
+    if *windows == 0 {
+        bail!("--windows 0 checks nothing; give at least 1 (default 2000)");
+    }
     let am = load_action_model(model)
         .with_context(|| format!("loading the action model in {}", model.display()))?;
     let check = |dirs: &[&Path]| -> Result<_> {
@@ -254,6 +257,13 @@ pub fn action_model(args: &ActionModelArgs) -> Result<()> {
         let dirs: Vec<&Path> = data.iter().map(PathBuf::as_path).collect();
         check(&dirs)?
     };
+    if report.folders.iter().all(|f| f.windows == 0) {
+        bail!(
+            "the data has no window of 32 steps to check the action model on (its episodes, or \
+             the held-out ones of a folder it was trained on, are too short or none); give play \
+             or rollout folders with longer episodes"
+        );
+    }
     if *json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

@@ -748,6 +748,9 @@ pub fn tdc(args: &TdcArgs) -> Result<()> {
         fresh,
         json,
     } = &args.what;
+    if *pairs == 0 {
+        bail!("--pairs 0 checks nothing; give at least 1 (default 20000)");
+    }
     let check = |dirs: &[&std::path::Path]| {
         tdc_check(model, dirs, *pairs, fresh.seed)
             .with_context(|| format!("checking the TDC in {}", model.display()))

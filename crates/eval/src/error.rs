@@ -81,6 +81,18 @@ pub enum EvalError {
     /// Bad planner settings.
     #[error(transparent)]
     Config(#[from] belt_core::ConfigError),
+    /// A data job starting afresh was given a folder that already holds files (most likely a
+    /// finished run's output, which it would overwrite).
+    #[error(
+        "{dir} already holds {found} and no unfinished run to resume, so this run would \
+         overwrite them; give a new or empty folder, or remove this one to run again"
+    )]
+    OutputExists {
+        /// The output folder.
+        dir: std::path::PathBuf,
+        /// What is in it (names, comma-separated).
+        found: String,
+    },
     /// A method needs a learned model that was not found (the message names the folder and
     /// the flag).
     #[error("{0}")]

@@ -103,6 +103,28 @@ pub(crate) fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> 
     out.join("; ")
 }
 
+/// A job starting afresh (no `partial/` of its own) writes into an empty or new folder only:
+/// files there are most likely a finished run's output, which the job would overwrite (a long
+/// recording lost to a rerun of its command).
+fn refuse_finished_output(out_dir: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(out_dir) else {
+        return Ok(());
+    };
+    let mut found: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| name != PARTIAL_DIR && name != REMOVING_DIR)
+        .collect();
+    if found.is_empty() {
+        return Ok(());
+    }
+    found.sort();
+    Err(EvalError::OutputExists {
+        dir: out_dir.to_path_buf(),
+        found: found.join(", "),
+    })
+}
+
 fn batch_name(start: usize) -> String {
     format!("batch-{start:010}.bin")
 }
@@ -152,6 +174,7 @@ impl PartialDir {
                 });
             }
         } else {
+            refuse_finished_output(out_dir)?;
             if dir.is_dir() {
                 let parts = std::fs::read_dir(&dir)
                     .map_err(io(&dir))?
@@ -408,6 +431,24 @@ mod tests {
         );
         assert_eq!(items, expected);
         second.finish().unwrap();
+    }
+
+    #[test]
+    fn a_fresh_job_refuses_a_folder_that_holds_output_and_takes_an_empty_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("done");
+        let store = BatchStore::open(&out, job(1), 10, 4).unwrap();
+        run(&store, None).0.unwrap();
+        std::fs::write(out.join("rollouts.json"), b"{}").unwrap();
+        store.finish().unwrap();
+        // The same command again: its finished output is not overwritten.
+        let e = BatchStore::open(&out, job(1), 10, 4).unwrap_err();
+        assert!(matches!(&e, EvalError::OutputExists { found, .. } if found == "rollouts.json"));
+        assert!(e.to_string().contains("give a new or empty folder"), "{e}");
+        assert_eq!(std::fs::read(out.join("rollouts.json")).unwrap(), b"{}");
+        let empty = dir.path().join("empty");
+        std::fs::create_dir(&empty).unwrap();
+        BatchStore::open(&empty, job(1), 10, 4).unwrap();
     }
 
     #[test]
