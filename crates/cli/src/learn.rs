@@ -401,8 +401,12 @@ struct BenchArgs {
 
 impl BenchArgs {
     fn load(&self) -> Result<(Policy, GoalReachingConfig)> {
-        if self.min_steps == 0 {
-            bail!("--min-steps 0 gives the policy no time; give at least 1");
+        let max = belt_core::MAX_DURATION as usize;
+        if self.min_steps == 0 || self.min_steps > max {
+            bail!(
+                "--min-steps {} is out of range; give 1 to {max} control steps",
+                self.min_steps
+            );
         }
         let mut policy = load_policy(&self.model)
             .with_context(|| format!("loading the policy in {}", self.model.display()))?;
@@ -682,6 +686,13 @@ pub fn corrections(args: &CorrectionsArgs) -> Result<()> {
         ProgressStyle::with_template("corrections [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?
             .progress_chars("=> "),
     );
+    let max = belt_core::MAX_DURATION as usize;
+    if args.max_policy_steps > max {
+        bail!(
+            "--max-policy-steps {} is out of range; give 0 to {max} control steps",
+            args.max_policy_steps
+        );
+    }
     let cfg = CorrectionConfig {
         seed: args.seed,
         max_policy_steps: args.max_policy_steps,

@@ -40,7 +40,9 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    fn load(&self, need_tdc: bool) -> Result<Models> {
+    /// Loads the models; the TDC only where `need_tdc`, and the task model is checked against
+    /// the policy only where `need_task` (a run that does not use it may give any).
+    fn load(&self, need_tdc: bool, need_task: bool) -> Result<Models> {
         let layout = layout_info();
         let policy = load_policy(&self.policy)
             .with_context(|| format!("loading the policy from {}", self.policy.display()))?;
@@ -67,6 +69,19 @@ impl ModelArgs {
                         self.action_model.display()
                     )
                 })?;
+        if let Some(tm) = learned.task.as_ref().filter(|_| need_task) {
+            let (want, have) = (tm.config().dims.latent_dim, policy.latent_dim());
+            if want != have {
+                bail!(
+                    "the task model in {} models a policy with {want}-entry latent plans, and the \
+                     policy in {} has {have} ({}); give a task model trained on this policy's \
+                     rollouts with --task-model, or its own policy with --policy",
+                    self.task_model.display(),
+                    self.policy.display(),
+                    if have == 0 { "a GCBC" } else { "a Play-LMP" }
+                );
+            }
+        }
         Ok(Models {
             policy: Arc::new(policy),
             tdc,
@@ -227,9 +242,10 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
     let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff)?;
     let model = ModelKind::parse(&args.model)?;
-    let models = args
-        .models
-        .load(matches!(selector, SelectorKind::Tdc { .. }))?;
+    let models = args.models.load(
+        matches!(selector, SelectorKind::Tdc { .. }),
+        model == ModelKind::Task,
+    )?;
     let problem = ChainProblem::new(tasks, args.start)?;
     let settings = PlanSettings {
         model,
@@ -356,7 +372,9 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     let layout = layout_info();
     let traced = if args.replan > 0 {
         let need_tdc = matches!(plan.settings.selector, SelectorKind::Tdc { .. });
-        let models = args.models.load(need_tdc)?;
+        let models = args
+            .models
+            .load(need_tdc, plan.settings.model == ModelKind::Task)?;
         let replanner = Replanner {
             models: &models,
             settings: &plan.settings,
@@ -515,7 +533,19 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             }
         )
     });
-    let models = args.models.load(need_tdc)?;
+    let need_task = methods.iter().any(|m| {
+        matches!(
+            m,
+            Method::Belt {
+                model: ModelKind::Task,
+                ..
+            } | Method::Cem {
+                model: ModelKind::Task,
+                ..
+            }
+        )
+    });
+    let models = args.models.load(need_tdc, need_task)?;
     let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
     if args.length == 0 || args.length > max {
         bail!(

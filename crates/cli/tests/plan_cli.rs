@@ -125,7 +125,7 @@ fn bad_planning_input_is_a_clear_error() {
     let r = r.to_str().unwrap();
     let none = tmp.path().join("none");
     let none = none.to_str().unwrap();
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 11] = [
         (
             &["plan", "--chain", "open_drawer", "--model", "quantum"],
             "sim, task or action",
@@ -161,6 +161,29 @@ fn bad_planning_input_is_a_clear_error() {
         (
             &["eval", "--length", "7", "--out", r],
             "--length 7 is out of range; accepted: 1 to 6",
+        ),
+        // The committed task model models the GCBC, not the Play-LMP.
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--model",
+                "task",
+                "--policy",
+                "models/policy",
+            ],
+            "0-entry latent plans, and the policy in models/policy has 16",
+        ),
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--durations",
+                "32,4000000",
+            ],
+            "edge duration 4000000 is too long",
         ),
     ];
     for (args, want) in cases {

@@ -17,6 +17,12 @@ pub enum ConfigError {
     /// An edge duration of zero steps.
     #[error("edge duration 0 is not allowed; durations are positive numbers of control steps")]
     ZeroDuration,
+    /// An edge duration beyond [`crate::MAX_DURATION`] steps.
+    #[error(
+        "edge duration {0} is too long; durations are 1 to {max} control steps (the paper: 32, 64, 96)",
+        max = crate::MAX_DURATION
+    )]
+    LongDuration(u32),
     /// `goal_draws` of zero: every iteration draws at least one goal.
     #[error("goal_draws = 0 is not allowed; give 1 (expand towards every drawn goal) or more")]
     ZeroGoalDraws,

@@ -7,6 +7,10 @@ use crate::{
 use rand::Rng;
 use std::time::{Duration, Instant};
 
+/// The longest edge duration a configuration accepts, in control steps (an hour at 30 Hz):
+/// an edge's states are kept in memory, so a mistyped duration must not exhaust it.
+pub const MAX_DURATION: u32 = 108_000;
+
 /// Planner parameters. Defaults are the paper's: 2500 samples, durations {32, 64, 96}.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -83,6 +87,9 @@ impl PlannerConfig {
         }
         if self.durations.contains(&0) {
             return Err(ConfigError::ZeroDuration);
+        }
+        if let Some(&d) = self.durations.iter().find(|&&d| d > MAX_DURATION) {
+            return Err(ConfigError::LongDuration(d));
         }
         if self.goal_draws == 0 {
             return Err(ConfigError::ZeroGoalDraws);

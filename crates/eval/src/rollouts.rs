@@ -352,18 +352,23 @@ pub fn collect_rollouts_with(
     if count == 0 {
         return bad("count", "0".into(), "at least 1 rollout");
     }
-    if cfg.horizons.is_empty() || cfg.horizons.contains(&0) {
+    if cfg.horizons.is_empty()
+        || cfg
+            .horizons
+            .iter()
+            .any(|&h| h == 0 || h > belt_core::MAX_DURATION)
+    {
         return bad(
-            "horizons",
+            "rollout durations (horizons, --durations)",
             format!("{:?}", cfg.horizons),
-            "a non-empty list of positive step counts",
+            "a non-empty list of step counts from 1 to 108000",
         );
     }
     if cfg.dt_min == 0 || cfg.dt_min > cfg.dt_max {
         return bad(
-            "dt_min..dt_max",
+            "goal steps ahead (dt_min..dt_max, --goal-min..--goal-max)",
             format!("{}..{}", cfg.dt_min, cfg.dt_max),
-            "1 <= dt_min <= dt_max",
+            "1 <= goal-min <= goal-max",
         );
     }
     if !(0.0..=1.0).contains(&cfg.any_goal_fraction) {
@@ -398,10 +403,15 @@ pub fn collect_rollouts_with(
         cum.push(acc);
     }
     if acc == 0 {
+        let longest = play.episodes.iter().map(|e| e.len()).max().unwrap_or(0);
         return bad(
-            "dt_min",
-            cfg.dt_min.to_string(),
-            "shorter than the longest play episode",
+            "fewest goal steps ahead (dt_min, --goal-min)",
+            format!(
+                "{}, but the longest play episode of {} has {longest} steps",
+                cfg.dt_min,
+                play_dir.display()
+            ),
+            "fewer steps than the longest play episode has",
         );
     }
     let resets = symbolic::reset_states();

@@ -252,8 +252,10 @@ fn geom_polygons(kind: MjtGeomBase, size: V3) -> Vec<(Vec<V3>, V3)> {
 
 /// Render the environment's current state to an RGBA image.
 pub fn render(env: &Playground, camera: &Camera) -> Result<Pixmap, RenderError> {
-    let mut pixmap = Pixmap::new(camera.width, camera.height)
-        .filter(|_| camera.width <= 8192 && camera.height <= 8192)
+    // The size is checked before the pixels are allocated (100000 x 100000 would abort).
+    let mut pixmap = (camera.width <= 8192 && camera.height <= 8192)
+        .then(|| Pixmap::new(camera.width, camera.height))
+        .flatten()
         .ok_or(RenderError::Size {
             width: camera.width,
             height: camera.height,
