@@ -510,6 +510,16 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         .split(',')
         .map(|m| Method::parse(m.trim(), args.planner.d_cutoff))
         .collect::<std::result::Result<Vec<_>, _>>()?;
+    // `belt-task` and `belt-task:tdc64` are one method: the names say so.
+    let mut names: Vec<String> = methods.iter().map(Method::name).collect();
+    names.sort();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        bail!(
+            "--methods names {} twice (after defaults such as :tdc64 are filled in); give each \
+             method once",
+            w[0]
+        );
+    }
     let count = match args.chains.as_str() {
         "all" => None,
         n => Some(

@@ -125,7 +125,7 @@ fn bad_planning_input_is_a_clear_error() {
     let r = r.to_str().unwrap();
     let none = tmp.path().join("none");
     let none = none.to_str().unwrap();
-    let cases: [(&[&str], &str); 11] = [
+    let cases: [(&[&str], &str); 12] = [
         (
             &["plan", "--chain", "open_drawer", "--model", "quantum"],
             "sim, task or action",
@@ -161,6 +161,10 @@ fn bad_planning_input_is_a_clear_error() {
         (
             &["eval", "--length", "7", "--out", r],
             "--length 7 is out of range; accepted: 1 to 6",
+        ),
+        (
+            &["eval", "--methods", "belt-task,belt-task:tdc64", "--out", r],
+            "names belt-task:tdc64 twice",
         ),
         // The committed task model models the GCBC, not the Play-LMP.
         (

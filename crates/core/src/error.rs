@@ -70,6 +70,18 @@ pub enum SelectError {
     /// The temporal distance model failed.
     #[error("temporal distance model failed")]
     Model(#[source] BoxError),
+    /// The temporal distance model answered something unusable: rows for nodes it was not
+    /// given, a non-finite probability, or a node count that differs from the selector's.
+    #[error("temporal distance model '{selector}': {problem}")]
+    BadModel {
+        /// Selector name.
+        selector: &'static str,
+        /// What was wrong.
+        problem: String,
+    },
+    /// An observation with no entries, which a distance cannot be computed on.
+    #[error("selector '{0}' needs observations with at least one entry")]
+    EmptyObservation(&'static str),
 }
 
 /// Failure of a planning run.
@@ -100,6 +112,40 @@ pub enum PlanError {
         index: usize,
         /// The offending value.
         value: f32,
+    },
+    /// A sampled task's goal observation contains NaN or infinity.
+    #[error(
+        "iteration {iteration}: the sampled task's goal is not finite (entry {index} = {value})"
+    )]
+    NonFiniteGoal {
+        /// Iteration number (0-based).
+        iteration: usize,
+        /// Index in the goal observation.
+        index: usize,
+        /// The offending value.
+        value: f32,
+    },
+    /// The success detector scored a node outside [0, 1] (or NaN).
+    #[error(
+        "iteration {iteration}: the success detector scored a node {value}; scores are in [0, 1] (the fraction of the task done)"
+    )]
+    BadScore {
+        /// Iteration number (0-based; the root's score is checked at 0).
+        iteration: usize,
+        /// The offending score.
+        value: f64,
+    },
+    /// The selector returned a node the tree does not hold.
+    #[error(
+        "iteration {iteration}: the selector returned node {node}, but the tree has {nodes} nodes (does its clear() forget the last plan's?)"
+    )]
+    UnknownNode {
+        /// Iteration number (0-based).
+        iteration: usize,
+        /// The node returned.
+        node: NodeId,
+        /// Nodes in the tree.
+        nodes: usize,
     },
     /// A propagator returned an edge without states.
     #[error(

@@ -70,7 +70,7 @@ impl KdTree {
     }
 
     /// The index of the point nearest to `q` (squared Euclidean), ties to the lower index, and
-    /// its squared distance. `None` when empty.
+    /// its squared distance. `None` when empty, or when no distance compares (a NaN in `q`).
     pub fn nearest(&self, q: &[f32]) -> Option<(u32, f32)> {
         if self.is_empty() {
             return None;
@@ -107,7 +107,7 @@ impl KdTree {
                 stack.push((near, bound));
             }
         }
-        Some(best)
+        (best.0 != NONE).then_some(best)
     }
 }
 

@@ -52,6 +52,18 @@ pub struct PlannerConfig {
     pub aim_draws: u32,
 }
 
+/// `score` if it is a valid [`SuccessDetector::score`], in [0, 1].
+fn checked_score(score: f64, iteration: usize) -> Result<f64, PlanError> {
+    if (0.0..=1.0).contains(&score) {
+        Ok(score)
+    } else {
+        Err(PlanError::BadScore {
+            iteration,
+            value: score,
+        })
+    }
+}
+
 /// The cost a node is offered to the selector with: its cost-to-come, or with
 /// `progress_first` its score's shortfall from 1 first (in 2^20 steps) and its cost-to-come
 /// (capped at 2^40 - 1 control steps) second, packed so that integer order is that order.
@@ -317,11 +329,8 @@ where
         let root_solved = self.detector.is_success(&root_progress);
         let mut tree = Tree::new(start, root_progress);
         self.selector.clear();
-        let root_cost = selection_cost(
-            self.config.progress_first,
-            self.detector.score(&tree[NodeId::ROOT].progress),
-            0,
-        );
+        let root_score = checked_score(self.detector.score(&tree[NodeId::ROOT].progress), 0)?;
+        let root_cost = selection_cost(self.config.progress_first, root_score, 0);
         self.selector
             .insert(
                 NodeId::ROOT,
@@ -335,13 +344,11 @@ where
 
         // best solution: (cost, node); best approximate: (score, -cost) maximised.
         let mut best: Option<(u64, NodeId)> = root_solved.then_some((0, NodeId::ROOT));
-        let mut best_partial = (
-            self.detector.score(&tree[NodeId::ROOT].progress),
-            NodeId::ROOT,
-        );
+        let mut best_partial = (root_score, NodeId::ROOT);
         let mut solutions = usize::from(root_solved);
         let mut first_solution_iteration = root_solved.then_some(0);
-        let deadline = self.config.time_budget.map(|b| t_plan + b);
+        // A budget past what the clock can represent is no deadline.
+        let deadline = self.config.time_budget.and_then(|b| t_plan.checked_add(b));
         let mut stop = StopReason::Samples;
         let mut iteration = 0usize;
         let mut goal_redraws = 0usize;
@@ -368,6 +375,13 @@ where
                 let steps = self.config.durations[rng.random_range(0..self.config.durations.len())];
                 let ts = Instant::now();
                 let goal = self.sampler.goal(&task);
+                if let Some((index, value)) = goal.and_then(first_non_finite) {
+                    return Err(PlanError::NonFiniteGoal {
+                        iteration,
+                        index,
+                        value,
+                    });
+                }
                 let parent = if draw < self.config.goal_draws {
                     self.selector.select_eligible(goal, rng)
                 } else {
@@ -377,6 +391,13 @@ where
                 sample_time += ts - t0;
                 select_time += ts.elapsed();
                 match parent {
+                    Some(parent) if parent.index() >= tree.len() => {
+                        return Err(PlanError::UnknownNode {
+                            iteration,
+                            node: parent,
+                            nodes: tree.len(),
+                        });
+                    }
                     Some(parent) => break (task, steps, parent),
                     None => {
                         goal_redraws += 1;
@@ -432,7 +453,7 @@ where
                     .advance(&parent_node.progress, &parent_node.state, &edge.states);
             let solved = self.detector.is_success(&progress);
             let dead = !solved && self.detector.is_dead(&progress);
-            let score = self.detector.score(&progress);
+            let score = checked_score(self.detector.score(&progress), iteration)?;
             let t4 = Instant::now();
 
             let cost = parent_node.cost + u64::from(steps);

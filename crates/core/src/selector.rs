@@ -175,6 +175,16 @@ impl<T: TemporalDistance> TdcCutoff<T> {
         if n == 0 {
             return Err(SelectError::Empty);
         }
+        if self.model.len() != n {
+            return Err(SelectError::BadModel {
+                selector: "tdc",
+                problem: format!(
+                    "it holds {} nodes and the selector {n} (does its clear() forget the last \
+                     plan's, and its insert() keep every node?)",
+                    self.model.len()
+                ),
+            });
+        }
         // Best eligible: (cost, expected, index), over the nodes in (cost, index) order up to
         // the first one costlier than the best so far.
         let Self {
@@ -188,9 +198,13 @@ impl<T: TemporalDistance> TdcCutoff<T> {
         } = self;
         expected_of.resize(n, 0.0);
         let mut eligible: Option<(u64, f32, usize)> = None;
+        let mut bad: Option<String> = None;
         model
             .predict_ordered(goal, by_cost, &mut |i, p| {
-                let cost = costs[i];
+                let Some(&cost) = costs.get(i) else {
+                    bad = Some(format!("it answered for node {i} of {n}"));
+                    return false;
+                };
                 if eligible.is_some_and(|e| cost > e.0) {
                     return false;
                 }
@@ -200,6 +214,12 @@ impl<T: TemporalDistance> TdcCutoff<T> {
                     within += bk * pk;
                     expected += rk * pk;
                 }
+                if !(within.is_finite() && expected.is_finite()) {
+                    bad = Some(format!(
+                        "its class probabilities for node {i} are not finite ({p:?})"
+                    ));
+                    return false;
+                }
                 expected_of[i] = expected;
                 if within >= 0.5 && eligible.is_none_or(|e| (cost, expected) < (e.0, e.1)) {
                     eligible = Some((cost, expected, i));
@@ -207,6 +227,12 @@ impl<T: TemporalDistance> TdcCutoff<T> {
                 true
             })
             .map_err(SelectError::Model)?;
+        if let Some(problem) = bad {
+            return Err(SelectError::BadModel {
+                selector: "tdc",
+                problem,
+            });
+        }
         Ok(eligible.map(|e| e.2))
     }
 
@@ -292,6 +318,9 @@ impl NearestL2 {
     }
 
     fn check(&self, observation: &[f32]) -> Result<(), SelectError> {
+        if observation.is_empty() {
+            return Err(SelectError::EmptyObservation("l2"));
+        }
         match &self.index {
             Some(t) if t.dim() != observation.len() => Err(SelectError::Dimension {
                 selector: "l2",

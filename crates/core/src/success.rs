@@ -30,8 +30,10 @@ pub trait SuccessDetector<S> {
         false
     }
 
-    /// A score for partial progress (higher is closer to success), used to return the best
-    /// approximate path when no solution was found.
+    /// A score for partial progress in [0, 1] (higher is closer to success; e.g. the fraction
+    /// of a chain's tasks done), used to return the best approximate path when no solution was
+    /// found and by [`crate::PlannerConfig::progress_first`]. The planner stops with
+    /// [`crate::PlanError::BadScore`] on a score outside [0, 1] or NaN.
     fn score(&self, progress: &Self::Progress) -> f64 {
         if self.is_success(progress) { 1.0 } else { 0.0 }
     }

@@ -533,3 +533,171 @@ fn zero_aim_draws_is_a_typed_error() {
     );
     assert!(ConfigError::ZeroAimDraws.to_string().contains("aim_draws"));
 }
+
+/// What a user's imperfect components or settings do: a typed error naming the fault, never a
+/// panic or a silently wrong plan.
+#[test]
+fn faulty_user_components_are_typed_errors() {
+    let cfg = || PlannerConfig {
+        samples: 20,
+        ..PlannerConfig::default()
+    };
+    // A goal with a NaN (NearestL2 would otherwise index past its nodes).
+    #[derive(Clone)]
+    struct NanGoal;
+    impl TaskSampler for NanGoal {
+        type Task = [f32; 1];
+        fn sample(&mut self, _: &mut PlanRng) -> [f32; 1] {
+            [f32::NAN]
+        }
+        fn goal<'a>(&self, task: &'a [f32; 1]) -> Option<&'a [f32]> {
+            Some(task)
+        }
+    }
+    let mut belt = Belt::new(cfg(), NanGoal, TowardsGoal, NearestL2::new(), Reach(1.0)).unwrap();
+    let err = belt
+        .plan([0.0], &mut PlanRng::seed_from_u64(0))
+        .unwrap_err();
+    assert!(
+        matches!(err, PlanError::NonFiniteGoal { index: 0, .. }),
+        "{err}"
+    );
+
+    // A score outside [0, 1].
+    struct Counts;
+    impl SuccessDetector<[f32; 1]> for Counts {
+        type Progress = u32;
+        fn start(&self, _: &[f32; 1]) -> u32 {
+            0
+        }
+        fn advance(&self, p: &u32, _: &[f32; 1], _: &[[f32; 1]]) -> u32 {
+            p + 1
+        }
+        fn is_success(&self, p: &u32) -> bool {
+            *p >= 5
+        }
+        fn score(&self, p: &u32) -> f64 {
+            f64::from(*p)
+        }
+    }
+    let mut belt = Belt::new(cfg(), LineSampler, LineProp, Uniform::new(), Counts).unwrap();
+    let err = belt
+        .plan([0.0], &mut PlanRng::seed_from_u64(0))
+        .unwrap_err();
+    assert!(
+        matches!(err, PlanError::BadScore { iteration: 1, .. }),
+        "{err}"
+    );
+
+    // A selector that returns a node the tree does not hold.
+    struct Stale;
+    impl Selector for Stale {
+        fn name(&self) -> &'static str {
+            "stale"
+        }
+        fn clear(&mut self) {}
+        fn insert(&mut self, _: NodeId, _: &[f32], _: u64) -> Result<(), SelectError> {
+            Ok(())
+        }
+        fn select(&mut self, _: Option<&[f32]>, _: &mut PlanRng) -> Result<NodeId, SelectError> {
+            Ok(NodeId(99))
+        }
+    }
+    let mut belt = Belt::new(cfg(), LineSampler, LineProp, Stale, Reach(1e9)).unwrap();
+    let err = belt
+        .plan([0.0], &mut PlanRng::seed_from_u64(0))
+        .unwrap_err();
+    assert!(
+        matches!(err, PlanError::UnknownNode { nodes: 1, .. }),
+        "{err}"
+    );
+
+    // Nearest-L2 on observations with no entries.
+    struct Nothing;
+    impl Propagator<[f32; 0], f32> for Nothing {
+        fn propagate(
+            &mut self,
+            _: &[f32; 0],
+            _: &f32,
+            _: u32,
+            _: &mut PlanRng,
+        ) -> Result<Edge<[f32; 0]>, BoxError> {
+            Ok(Edge::end_only([]))
+        }
+    }
+    struct Never;
+    impl SuccessDetector<[f32; 0]> for Never {
+        type Progress = ();
+        fn start(&self, _: &[f32; 0]) {}
+        fn advance(&self, _: &(), _: &[f32; 0], _: &[[f32; 0]]) {}
+        fn is_success(&self, _: &()) -> bool {
+            false
+        }
+    }
+    let mut belt = Belt::new(cfg(), LineSampler, Nothing, NearestL2::new(), Never).unwrap();
+    let err = belt.plan([], &mut PlanRng::seed_from_u64(0)).unwrap_err();
+    let source = std::error::Error::source(&err).map(|s| s.to_string());
+    assert!(
+        source.is_some_and(|s| s.contains("at least one entry")),
+        "{err}"
+    );
+
+    // A temporal distance with NaN probabilities, and one whose clear() forgets nothing.
+    #[derive(Default)]
+    struct NanTdc(usize);
+    impl TemporalDistance for NanTdc {
+        fn clear(&mut self) {
+            self.0 = 0;
+        }
+        fn insert(&mut self, _: &[f32]) -> Result<(), BoxError> {
+            self.0 += 1;
+            Ok(())
+        }
+        fn len(&self) -> usize {
+            self.0
+        }
+        fn predict(&self, _: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
+            out.iter_mut().for_each(|o| *o = [f32::NAN; NUM_BINS]);
+            Ok(())
+        }
+    }
+    let tdc = TdcCutoff::new(NanTdc::default(), 64.0).unwrap();
+    let mut belt = Belt::new(cfg(), GoalOnLine, TowardsGoal, tdc, Reach(1e9)).unwrap();
+    let err = belt
+        .plan([0.0], &mut PlanRng::seed_from_u64(0))
+        .unwrap_err();
+    let source = std::error::Error::source(&err).map(|s| s.to_string());
+    assert!(source.is_some_and(|s| s.contains("not finite")), "{err}");
+
+    struct Forgetful(ExactLine);
+    impl TemporalDistance for Forgetful {
+        fn clear(&mut self) {}
+        fn insert(&mut self, o: &[f32]) -> Result<(), BoxError> {
+            self.0.insert(o)
+        }
+        fn len(&self) -> usize {
+            self.0.len()
+        }
+        fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
+            self.0.predict(goal, out)
+        }
+    }
+    let tdc = TdcCutoff::new(Forgetful(ExactLine::default()), 64.0).unwrap();
+    let mut belt = Belt::new(cfg(), GoalOnLine, TowardsGoal, tdc, Reach(1e9)).unwrap();
+    belt.plan([0.0], &mut PlanRng::seed_from_u64(0)).unwrap();
+    let err = belt
+        .plan([0.0], &mut PlanRng::seed_from_u64(0))
+        .unwrap_err();
+    let source = std::error::Error::source(&err).map(|s| s.to_string());
+    assert!(source.is_some_and(|s| s.contains("clear()")), "{err}");
+
+    // A time budget past what the clock can hold is no deadline.
+    let cfg = PlannerConfig {
+        samples: 5,
+        time_budget: Some(std::time::Duration::MAX),
+        ..PlannerConfig::default()
+    };
+    let mut belt = Belt::new(cfg, LineSampler, LineProp, Uniform::new(), Reach(1e9)).unwrap();
+    let r = belt.plan([0.0], &mut PlanRng::seed_from_u64(0)).unwrap();
+    assert_eq!(r.stats.iterations, 5);
+}

@@ -107,7 +107,7 @@ impl Method {
             name: "method",
             value: s.to_string(),
             accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:oracle<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+replan<r>][+hold<h>], \
-                       cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h >= 1)",
+                       cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h, r >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();

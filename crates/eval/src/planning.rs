@@ -322,6 +322,12 @@ impl GoalBank {
             path: path.to_path_buf(),
             reason: e.to_string(),
         })?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
+                path: dir.to_path_buf(),
+                source,
+            })?;
+        }
         std::fs::write(path, text).map_err(|source| EvalError::Io {
             path: path.to_path_buf(),
             source,
