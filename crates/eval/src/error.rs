@@ -93,6 +93,14 @@ pub enum EvalError {
         /// What is in it (names, comma-separated).
         found: String,
     },
+    /// A results file holds records of another run (policy, chain length or settings).
+    #[error("{path}: {reason}")]
+    OtherRun {
+        /// The results file.
+        path: std::path::PathBuf,
+        /// What differs, and what to do.
+        reason: String,
+    },
     /// A method needs a learned model that was not found (the message names the folder and
     /// the flag).
     #[error("{0}")]

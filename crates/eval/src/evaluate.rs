@@ -646,7 +646,7 @@ fn check_resumable(
     cfg: &EvalConfig,
     chains: &[(usize, Vec<Task>)],
 ) -> Result<usize> {
-    let refuse = |reason: String| EvalError::Format {
+    let refuse = |reason: String| EvalError::OtherRun {
         path: path.to_path_buf(),
         reason: format!("{reason}; resuming would mix runs: give another --out or remove the file"),
     };
