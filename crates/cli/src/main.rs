@@ -57,6 +57,18 @@ enum Command {
     Render(render::RenderArgs),
 }
 
+/// Creates the output folder `dir` (and its parents); a file in its place is named as such.
+pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
+    if dir.is_file() {
+        anyhow::bail!(
+            "{} is a file; give a folder (new or existing)",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("creating the folder {}: {e}", dir.display()))
+}
+
 fn main() {
     tracing_subscriber::fmt()
         .with_env_filter(

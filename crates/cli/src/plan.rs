@@ -217,7 +217,7 @@ pub struct PlanArgs {
 /// settled scene: buttons released, nothing moving), so model predictions can be drawn too.
 fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> Result<usize> {
     use belt_playground::render::{Camera, render_png};
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    crate::create_folder(dir)?;
     let mut env = belt_playground::Playground::new()?;
     let camera = Camera::default();
     let mut n = 0;
@@ -645,8 +645,7 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
         bail!("no records in the result files; run `belt eval` first");
     }
     let rep: Report = report(&records)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    crate::create_folder(&args.out)?;
     let md = rep.markdown();
     std::fs::write(args.out.join("report.md"), &md)?;
     write_json(&args.out.join("report.json"), &rep)?;

@@ -31,15 +31,22 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     if args.count == 0 {
         bail!("--count 0 renders nothing; give at least 1");
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    crate::create_folder(&args.out)?;
     let camera = Camera {
         width: args.width,
         height: args.height,
         ..Camera::default()
     };
     let mut env = Playground::new().context("loading the playground")?;
-    for seed in args.seed..args.seed + args.count {
+    let end = args.seed.checked_add(args.count).with_context(|| {
+        format!(
+            "--seed {} --count {} runs past the last seed, {}; give a smaller seed or count",
+            args.seed,
+            args.count,
+            u64::MAX
+        )
+    })?;
+    for seed in args.seed..end {
         env.reset_from_seed(seed)
             .with_context(|| format!("resetting from seed {seed}"))?;
         let path = args.out.join(format!("scene_seed{seed}.png"));

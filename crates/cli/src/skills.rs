@@ -138,7 +138,7 @@ fn run_chain(
     if let Some(dir) = frames {
         // Replay the recorded actions from the saved start (bit-identical, see the
         // save/restore tests) and draw every `every`-th step and each task's last one.
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        crate::create_folder(dir)?;
         let camera = Camera::default();
         env.restore(&saved)?;
         let mut written = 0usize;
