@@ -100,12 +100,18 @@ pub struct PlannerArgs {
     /// Edge durations in control steps, comma-separated.
     #[arg(long, default_value = "32,64,96", value_delimiter = ',')]
     durations: Vec<u32>,
-    /// TDC cutoff (control steps) of the default `tdc` selector.
-    #[arg(long, default_value_t = 64.0)]
-    d_cutoff: f64,
+    /// TDC cutoff (control steps) of the `tdc` selector, and of eval methods without a
+    /// selector suffix [default: 64, the paper's].
+    #[arg(long)]
+    d_cutoff: Option<f64>,
 }
 
 impl PlannerArgs {
+    /// `--d-cutoff`, or the paper's 64.
+    fn d_cutoff(&self) -> f64 {
+        self.d_cutoff.unwrap_or(64.0)
+    }
+
     fn config(&self) -> PlannerConfig {
         PlannerConfig {
             samples: self.samples,
@@ -240,7 +246,23 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
 /// Run `belt plan`.
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
-    let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff)?;
+    let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff())?;
+    if !matches!(selector, SelectorKind::Tdc { .. }) {
+        // Flags of the TDC selector's that this run does not use: say so, not nothing.
+        if args.planner.d_cutoff.is_some() {
+            eprintln!(
+                "note: --d-cutoff is the TDC selector's; --selector {} does not use it",
+                args.selector
+            );
+        }
+        if args.progress_first {
+            eprintln!(
+                "note: --progress-first orders the nodes the TDC selector finds eligible; \
+                 --selector {} picks without cost, so it changes nothing",
+                args.selector
+            );
+        }
+    }
     let model = ModelKind::parse(&args.model)?;
     let models = args.models.load(
         matches!(selector, SelectorKind::Tdc { .. }),
@@ -508,8 +530,19 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     let methods = args
         .methods
         .split(',')
-        .map(|m| Method::parse(m.trim(), args.planner.d_cutoff))
+        .map(|m| Method::parse(m.trim(), args.planner.d_cutoff()))
         .collect::<std::result::Result<Vec<_>, _>>()?;
+    let takes_default = |m: &str| {
+        let body = m.trim().split('+').next().unwrap_or_default();
+        body.starts_with("belt-") && !body.contains(':')
+    };
+    if args.planner.d_cutoff.is_some() && !args.methods.split(',').any(takes_default) {
+        eprintln!(
+            "note: --d-cutoff is the cutoff of `belt-*` methods without a selector suffix; \
+             none of --methods {} is one, so it changes nothing",
+            args.methods
+        );
+    }
     // `belt-task` and `belt-task:tdc64` are one method: the names say so.
     let mut names: Vec<String> = methods.iter().map(Method::name).collect();
     names.sort();
