@@ -40,9 +40,11 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    /// Loads the models; the TDC only where `need_tdc`, and the task model is checked against
-    /// the policy only where `need_task` (a run that does not use it may give any).
-    fn load(&self, need_tdc: bool, need_task: bool) -> Result<Models> {
+    /// Loads the models the run uses: the TDC where `need_tdc`, the task and action models of
+    /// `kinds` (the task model checked against the policy). A folder the run does not use
+    /// is not read.
+    fn load(&self, need_tdc: bool, kinds: &[ModelKind]) -> Result<Models> {
+        let need_task = kinds.contains(&ModelKind::Task);
         let layout = layout_info();
         let policy = load_policy(&self.policy)
             .with_context(|| format!("loading the policy from {}", self.policy.display()))?;
@@ -60,16 +62,29 @@ impl ModelArgs {
                 self.goals.display()
             )
         })?;
-        let learned =
-            belt_eval::edges::LearnedModels::load_available(&self.task_model, &self.action_model)
-                .with_context(|| {
-                    format!(
-                        "loading the task model in {} and the action model in {} (a folder that does not exist is skipped)",
-                        self.task_model.display(),
-                        self.action_model.display()
-                    )
-                })?;
-        if let Some(tm) = learned.task.as_ref().filter(|_| need_task) {
+        let learned = belt_eval::edges::LearnedModels::load_needed(
+            &self.task_model,
+            &self.action_model,
+            need_task,
+            kinds.contains(&ModelKind::Action),
+        )
+        .with_context(|| {
+            format!(
+                "loading the learned models the run uses: {}",
+                kinds
+                    .iter()
+                    .map(|k| match k {
+                        ModelKind::Task =>
+                            format!("the task model in {}", self.task_model.display()),
+                        ModelKind::Action =>
+                            format!("the action model in {}", self.action_model.display()),
+                        ModelKind::Sim => "none (the simulator)".to_string(),
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+        if let Some(tm) = &learned.task {
             let (want, have) = (tm.config().dims.latent_dim, policy.latent_dim());
             if want != have {
                 bail!(
@@ -264,10 +279,9 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         }
     }
     let model = ModelKind::parse(&args.model)?;
-    let models = args.models.load(
-        matches!(selector, SelectorKind::Tdc { .. }),
-        model == ModelKind::Task,
-    )?;
+    let models = args
+        .models
+        .load(matches!(selector, SelectorKind::Tdc { .. }), &[model])?;
     let problem = ChainProblem::new(tasks, args.start)?;
     let settings = PlanSettings {
         model,
@@ -394,9 +408,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     let layout = layout_info();
     let traced = if args.replan > 0 {
         let need_tdc = matches!(plan.settings.selector, SelectorKind::Tdc { .. });
-        let models = args
-            .models
-            .load(need_tdc, plan.settings.model == ModelKind::Task)?;
+        let models = args.models.load(need_tdc, &[plan.settings.model])?;
         let replanner = Replanner {
             models: &models,
             settings: &plan.settings,
@@ -576,19 +588,14 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             }
         )
     });
-    let need_task = methods.iter().any(|m| {
-        matches!(
-            m,
-            Method::Belt {
-                model: ModelKind::Task,
-                ..
-            } | Method::Cem {
-                model: ModelKind::Task,
-                ..
-            }
-        )
-    });
-    let models = args.models.load(need_tdc, need_task)?;
+    let learned: Vec<ModelKind> = methods
+        .iter()
+        .filter_map(|m| match m {
+            Method::Belt { model, .. } | Method::Cem { model, .. } => Some(*model),
+            Method::Lmp | Method::ChainLmp { .. } => None,
+        })
+        .collect();
+    let models = args.models.load(need_tdc, &learned)?;
     let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
     if args.length == 0 || args.length > max {
         bail!(

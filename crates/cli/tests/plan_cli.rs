@@ -196,6 +196,23 @@ fn bad_planning_input_is_a_clear_error() {
         let err = stderr(&out);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+    // A model the run does not use is not read: a simulator plan with a task model folder
+    // that holds no task model runs.
+    let plan = tmp.path().join("sim.json");
+    let out = belt(&[
+        "plan",
+        "--chain",
+        "open_drawer",
+        "--model",
+        "sim",
+        "--samples",
+        "3",
+        "--task-model",
+        "models/tdc",
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
 }
 
 #[test]

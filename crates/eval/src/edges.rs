@@ -122,12 +122,21 @@ impl LearnedModels {
     /// does not load, or whose action model acts in other bounds, is an error; a missing one
     /// is reported when a method needs it).
     pub fn load_available(task_dir: &Path, action_dir: &Path) -> Result<Self> {
-        let task = task_dir
-            .is_dir()
+        Self::load_needed(task_dir, action_dir, true, true)
+    }
+
+    /// As [`Self::load_available`], but only the models a run uses (`task`, `action`): one it
+    /// does not use is not read, so a broken or foreign folder there does not stop it.
+    pub fn load_needed(
+        task_dir: &Path,
+        action_dir: &Path,
+        task: bool,
+        action: bool,
+    ) -> Result<Self> {
+        let task = (task && task_dir.is_dir())
             .then(|| TaskModel::load_for_layout(task_dir, &crate::layout::layout_info()))
             .transpose()?;
-        let action = action_dir
-            .is_dir()
+        let action = (action && action_dir.is_dir())
             .then(|| crate::layout::load_action_model(action_dir))
             .transpose()?;
         Ok(Self {
