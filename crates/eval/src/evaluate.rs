@@ -687,6 +687,67 @@ fn check_resumable(
     Ok(unchecked)
 }
 
+/// `<results>.lock`, holding the writer's process id while [`run_eval`] appends: two runs
+/// into one file would both run the missing pairs and write them twice. A lock whose process
+/// is gone (a killed run) is taken over; without `/proc` to tell, it must be removed by hand.
+struct ResultsLock {
+    path: std::path::PathBuf,
+}
+
+impl ResultsLock {
+    fn acquire(results: &Path) -> Result<Self> {
+        let mut name = results.as_os_str().to_owned();
+        name.push(".lock");
+        let path = std::path::PathBuf::from(name);
+        let io = |source| EvalError::Io {
+            path: path.clone(),
+            source,
+        };
+        for _ in 0..2 {
+            match OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    write!(f, "{}", std::process::id()).map_err(io)?;
+                    return Ok(Self { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                    let pid = holder.trim().parse::<u32>().ok();
+                    let proc = Path::new("/proc");
+                    let alive = match pid {
+                        Some(pid) if proc.is_dir() => proc.join(pid.to_string()).exists(),
+                        _ => !proc.is_dir(),
+                    };
+                    if alive {
+                        return Err(EvalError::OtherRun {
+                            path: results.to_path_buf(),
+                            reason: format!(
+                                "another `belt eval` (process {}) is writing it (its lock is {}); \
+                                 wait for it to finish, give another --out, or remove the lock \
+                                 if that process is gone",
+                                holder.trim(),
+                                path.display()
+                            ),
+                        });
+                    }
+                    // The writer is gone (killed): its lock goes too.
+                    std::fs::remove_file(&path).map_err(io)?;
+                }
+                Err(e) => return Err(io(e)),
+            }
+        }
+        Err(EvalError::OtherRun {
+            path: results.to_path_buf(),
+            reason: format!("its lock {} keeps coming back", path.display()),
+        })
+    }
+}
+
+impl Drop for ResultsLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 /// What [`run_eval`] did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct EvalSummary {
@@ -722,6 +783,14 @@ pub fn run_eval(
             accepted: "k/n with 0 <= k < n",
         });
     }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    // Held until the run ends: a second run into the same file would append the same pairs.
+    let _lock = ResultsLock::acquire(out)?;
     let (mut cut_bytes, mut unchecked) = (0, 0);
     let done: BTreeSet<(String, usize, usize)> = if out.exists() {
         let (records, last) = read_for_append(out)?;
@@ -747,12 +816,6 @@ pub fn run_eval(
                 jobs.push((*m, *index, tasks.clone()));
             }
         }
-    }
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
     }
     let file = OpenOptions::new()
         .create(true)

@@ -409,6 +409,19 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     std::fs::write(&legacy, &old).unwrap();
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &legacy, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.ran, s.unchecked), (6, 0, 6));
+    // While another live process holds the file's lock, a run is refused and the file left
+    // as it is; a lock whose process is gone (a killed run) is taken over.
+    let lock = dir.path().join("results.jsonl.lock");
+    std::fs::write(&lock, "1").unwrap();
+    let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("another `belt eval` (process 1)"), "{e}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+    std::fs::write(&lock, u32::MAX.to_string()).unwrap();
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.ran), (6, 0));
+    assert!(!lock.exists(), "the lock goes with the run");
     // A whole last record without its newline is kept (the newline is added), not cut.
     let unended = dir.path().join("unended.jsonl");
     std::fs::write(&unended, text.trim_end()).unwrap();
