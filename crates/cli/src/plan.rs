@@ -43,7 +43,7 @@ impl ModelArgs {
     /// Loads the models the run uses: the TDC where `need_tdc`, the task and action models of
     /// `kinds` (the task model checked against the policy). A folder the run does not use
     /// is not read.
-    fn load(&self, need_tdc: bool, kinds: &[ModelKind]) -> Result<Models> {
+    fn load(&self, need_tdc: bool, kinds: &[ModelKind], durations: &[u32]) -> Result<Models> {
         let need_task = kinds.contains(&ModelKind::Task);
         let layout = layout_info();
         let policy = load_policy(&self.policy)
@@ -85,6 +85,14 @@ impl ModelArgs {
             )
         })?;
         if let Some(tm) = &learned.task {
+            let scale = tm.config().train.horizon_scale;
+            if let Some(d) = durations.iter().find(|&&d| d as f32 > scale) {
+                eprintln!(
+                    "note: the task model in {} scales edge durations by {scale} steps, the \
+                     longest of its D_π by default; a duration of {d} asks it to extrapolate",
+                    self.task_model.display()
+                );
+            }
             let (want, have) = (tm.config().dims.latent_dim, policy.latent_dim());
             if want != have {
                 bail!(
@@ -279,9 +287,11 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         }
     }
     let model = ModelKind::parse(&args.model)?;
-    let models = args
-        .models
-        .load(matches!(selector, SelectorKind::Tdc { .. }), &[model])?;
+    let models = args.models.load(
+        matches!(selector, SelectorKind::Tdc { .. }),
+        &[model],
+        &args.planner.durations,
+    )?;
     let problem = ChainProblem::new(tasks, args.start)?;
     let settings = PlanSettings {
         model,
@@ -408,7 +418,11 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     let layout = layout_info();
     let traced = if args.replan > 0 {
         let need_tdc = matches!(plan.settings.selector, SelectorKind::Tdc { .. });
-        let models = args.models.load(need_tdc, &[plan.settings.model])?;
+        let models = args.models.load(
+            need_tdc,
+            &[plan.settings.model],
+            &plan.settings.planner.durations,
+        )?;
         let replanner = Replanner {
             models: &models,
             settings: &plan.settings,
@@ -595,7 +609,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             Method::Lmp | Method::ChainLmp { .. } => None,
         })
         .collect();
-    let models = args.models.load(need_tdc, &learned)?;
+    let models = args
+        .models
+        .load(need_tdc, &learned, &args.planner.durations)?;
     let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
     if args.length == 0 || args.length > max {
         bail!(
