@@ -27,7 +27,10 @@ test: setup
 DEMO_CHAIN ?= open_drawer,push_red,close_drawer,rotate_left
 DEMO_CHAINS ?= 10
 demo: setup
-	$(CARGO) build --release -p belt-core --example point_maze -p belt
+	@# Two builds: with --example, cargo builds only the examples of the packages named, so
+	@# `-p belt` on the same line would not build the belt binary.
+	$(CARGO) build --release -p belt
+	$(CARGO) build --release -p belt-core --example point_maze
 	@echo "== BELT on the point maze: light lamps A, B, C, D in order; door d02 opens only after the switch S."
 	@for sel in tdc l2 uniform; do ./target/release/examples/point_maze --seeds $(SEEDS) --selector $$sel; done
 	@echo "== The playground: the chain executed by the scripted skills, judged by the chain detector."
