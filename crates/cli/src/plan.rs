@@ -68,22 +68,7 @@ impl ModelArgs {
             need_task,
             kinds.contains(&ModelKind::Action),
         )
-        .with_context(|| {
-            format!(
-                "loading the learned models the run uses: {}",
-                kinds
-                    .iter()
-                    .map(|k| match k {
-                        ModelKind::Task =>
-                            format!("the task model in {}", self.task_model.display()),
-                        ModelKind::Action =>
-                            format!("the action model in {}", self.action_model.display()),
-                        ModelKind::Sim => "none (the simulator)".to_string(),
-                    })
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        })?;
+        .context("loading the learned models the run uses")?;
         if let Some(tm) = &learned.task {
             let scale = tm.config().train.horizon_scale;
             if let Some(d) = durations.iter().find(|&&d| d as f32 > scale) {

@@ -506,23 +506,11 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
             path: p.to_path_buf(),
             source,
         })?;
-        let complete = text.ends_with('\n');
-        let lines: Vec<&str> = text.lines().collect();
-        for (i, line) in lines.iter().enumerate() {
-            if line.trim().is_empty() {
-                continue;
-            }
-            match serde_json::from_str::<EvalRecord>(line) {
-                Ok(r) => out.push(r),
-                Err(_) if i + 1 == lines.len() && !complete => {}
-                Err(e) => {
-                    return Err(EvalError::Format {
-                        path: p.to_path_buf(),
-                        reason: format!("line {}: {e}", i + 1),
-                    });
-                }
-            }
-        }
+        let (records, _) = parse_results(&text).map_err(|reason| EvalError::Format {
+            path: p.to_path_buf(),
+            reason,
+        })?;
+        out.extend(records);
     }
     Ok(out)
 }
@@ -561,6 +549,43 @@ enum LastLine {
     /// The start of a record that a killed run left half written: the file is cut to `keep`
     /// bytes.
     Torn { keep: usize },
+    /// Neither a record nor the start of one: line `line` (1-based).
+    Other { line: usize },
+}
+
+/// Parses the text of a results file: the records of its complete lines (a line that is not
+/// a record is an error, `line N: why`), and what its last line without a newline is.
+fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine), String> {
+    let keep = if text.is_empty() || text.ends_with('\n') {
+        text.len()
+    } else {
+        text.rfind('\n').map_or(0, |i| i + 1)
+    };
+    let mut records = Vec::new();
+    for (i, line) in text[..keep].lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let r =
+            serde_json::from_str::<EvalRecord>(line).map_err(|e| format!("line {}: {e}", i + 1))?;
+        records.push(r);
+    }
+    let last = &text[keep..];
+    let last = if last.is_empty() {
+        LastLine::Complete
+    } else if let Ok(r) = serde_json::from_str::<EvalRecord>(last) {
+        records.push(r);
+        LastLine::NoNewline
+    } else if starts_like_a_record(last.as_bytes())
+        && serde_json::from_str::<serde_json::Value>(last).is_err()
+    {
+        LastLine::Torn { keep }
+    } else {
+        LastLine::Other {
+            line: text[..keep].lines().count() + 1,
+        }
+    };
+    Ok((records, last))
 }
 
 /// Reads `path`, an existing results file, for appending, changing nothing: its records and
@@ -582,37 +607,13 @@ fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
         ),
     };
     let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
-    let keep = if text.is_empty() || text.ends_with('\n') {
-        text.len()
-    } else {
-        text.rfind('\n').map_or(0, |i| i + 1)
-    };
-    let mut records = Vec::new();
-    for (i, line) in text[..keep].lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let r = serde_json::from_str::<EvalRecord>(line)
-            .map_err(|e| not_results(format!("line {}: {e}", i + 1)))?;
-        records.push(r);
-    }
-    let last = &text[keep..];
-    if last.is_empty() {
-        return Ok((records, LastLine::Complete));
-    }
-    if let Ok(r) = serde_json::from_str::<EvalRecord>(last) {
-        records.push(r);
-        return Ok((records, LastLine::NoNewline));
-    }
-    if !starts_like_a_record(last.as_bytes())
-        || serde_json::from_str::<serde_json::Value>(last).is_ok()
-    {
-        let line = text[..keep].lines().count() + 1;
+    let (records, last) = parse_results(text).map_err(not_results)?;
+    if let LastLine::Other { line } = last {
         return Err(not_results(format!(
             "line {line} is neither a record nor the start of one"
         )));
     }
-    Ok((records, LastLine::Torn { keep }))
+    Ok((records, last))
 }
 
 /// Mends the end of `path` as [`read_for_append`] found it; returns the bytes cut.
@@ -622,7 +623,7 @@ fn mend_last_line(path: &Path, last: LastLine) -> Result<usize> {
         source,
     };
     match last {
-        LastLine::Complete => Ok(0),
+        LastLine::Complete | LastLine::Other { .. } => Ok(0),
         LastLine::NoNewline => {
             let mut f = OpenOptions::new().append(true).open(path).map_err(io)?;
             f.write_all(b"\n").map_err(io)?;

@@ -348,10 +348,8 @@ pub struct PlayData {
 /// The error for a data folder without its sidecar `file`, saying why: the folder is missing,
 /// a file, of another kind, or an unfinished run's.
 fn missing_sidecar(dir: &Path, file: &str, kind: &'static str, writers: &str) -> LearnError {
-    let problem = if !dir.exists() {
-        format!("it does not exist; give a folder written by {writers}")
-    } else if !dir.is_dir() {
-        format!("it is a file; give a folder written by {writers}")
+    let problem = if let Some(problem) = crate::error::not_a_folder(dir) {
+        format!("{problem}; give a folder written by {writers}")
     } else if dir.join("partial").is_dir() {
         format!(
             "it has no `{file}` but an unfinished run's partial/; rerun the command that \

@@ -219,6 +219,17 @@ pub enum LearnError {
 /// Shorthand for this crate's results.
 pub type Result<T, E = LearnError> = std::result::Result<T, E>;
 
+/// What is wrong with `dir` as a folder to read from, if it does not exist or is a file.
+pub(crate) fn not_a_folder(dir: &Path) -> Option<&'static str> {
+    if !dir.exists() {
+        Some("it does not exist")
+    } else if !dir.is_dir() {
+        Some("it is a file")
+    } else {
+        None
+    }
+}
+
 /// Reads the configuration `file` of a model folder `dir` holding a `what`, or says why the
 /// folder is not one: it does not exist, is a file, or keeps the model in a subfolder (the
 /// output folder of `belt train`, whose model is `<out>/<kind>`), naming the subfolder.
@@ -227,10 +238,8 @@ pub(crate) fn read_model_file(dir: &Path, file: &str, what: &'static str) -> Res
     match std::fs::read_to_string(&path) {
         Ok(text) => Ok(text),
         Err(source) if source.kind() == std::io::ErrorKind::NotFound || !dir.is_dir() => {
-            let problem = if !dir.exists() {
-                "it does not exist".to_string()
-            } else if !dir.is_dir() {
-                "it is a file".to_string()
+            let problem = if let Some(problem) = not_a_folder(dir) {
+                problem.to_string()
             } else {
                 let inner: Vec<String> = std::fs::read_dir(dir)
                     .into_iter()
