@@ -138,6 +138,10 @@ pub enum StopReason {
     TimeBudget,
     /// A solution was found and `stop_at_first_solution` was set.
     FirstSolution,
+    /// No node could be expanded: the root is already a success (and
+    /// `expand_solutions` is off, so no path could be cheaper), or no continuation of it can
+    /// succeed ([`SuccessDetector::is_dead`]). The loop ran no iteration.
+    NothingToExpand,
 }
 
 /// Wall time spent in each phase of the loop.
@@ -327,20 +331,29 @@ where
         let mut phases = PhaseTimes::default();
         let root_progress = progress;
         let root_solved = self.detector.is_success(&root_progress);
+        // A root no edge can improve on: solved at cost 0, or dead. It is never offered to the
+        // selector, as no other such node is, and the loop does not start.
+        let root_final = if root_solved {
+            !self.config.expand_solutions
+        } else {
+            self.detector.is_dead(&root_progress)
+        };
         let mut tree = Tree::new(start, root_progress);
         self.selector.clear();
         let root_score = checked_score(self.detector.score(&tree[NodeId::ROOT].progress), 0)?;
-        let root_cost = selection_cost(self.config.progress_first, root_score, 0);
-        self.selector
-            .insert(
-                NodeId::ROOT,
-                tree[NodeId::ROOT].state.observation(),
-                root_cost,
-            )
-            .map_err(|source| PlanError::Select {
-                iteration: 0,
-                source,
-            })?;
+        if !root_final {
+            let root_cost = selection_cost(self.config.progress_first, root_score, 0);
+            self.selector
+                .insert(
+                    NodeId::ROOT,
+                    tree[NodeId::ROOT].state.observation(),
+                    root_cost,
+                )
+                .map_err(|source| PlanError::Select {
+                    iteration: 0,
+                    source,
+                })?;
+        }
 
         // best solution: (cost, node); best approximate: (score, -cost) maximised.
         let mut best: Option<(u64, NodeId)> = root_solved.then_some((0, NodeId::ROOT));
@@ -349,13 +362,17 @@ where
         let mut first_solution_iteration = root_solved.then_some(0);
         // A budget past what the clock can represent is no deadline.
         let deadline = self.config.time_budget.and_then(|b| t_plan.checked_add(b));
-        let mut stop = StopReason::Samples;
+        let mut stop = if root_final {
+            StopReason::NothingToExpand
+        } else {
+            StopReason::Samples
+        };
         let mut iteration = 0usize;
         let mut goal_redraws = 0usize;
         let mut aimed_edges = 0usize;
 
         loop {
-            if self.config.samples > 0 && iteration >= self.config.samples {
+            if root_final || (self.config.samples > 0 && iteration >= self.config.samples) {
                 break;
             }
             if deadline.is_some_and(|d| Instant::now() >= d) {

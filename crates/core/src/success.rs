@@ -23,7 +23,8 @@ pub trait SuccessDetector<S> {
 
     /// Whether no continuation of this trajectory can succeed (e.g. a chain task done out of
     /// order that cannot be undone). The planner keeps such nodes in the tree but never expands
-    /// them, like states a validity checker rejects. The default, `false`, keeps the detector a
+    /// them, like states a validity checker rejects; a dead root ends the plan at once
+    /// ([`crate::StopReason::NothingToExpand`]). The default, `false`, keeps the detector a
     /// pure black box.
     fn is_dead(&self, progress: &Self::Progress) -> bool {
         let _ = progress;

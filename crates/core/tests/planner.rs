@@ -236,6 +236,77 @@ fn stop_conditions() {
     assert!(r.stats.iterations > 0);
 }
 
+/// Success is reaching `goal`; a path that ever falls below `floor` first is dead.
+struct ReachAboveFloor {
+    goal: f32,
+    floor: f32,
+}
+impl SuccessDetector<[f32; 1]> for ReachAboveFloor {
+    /// (reached, fell below the floor before reaching)
+    type Progress = (bool, bool);
+    fn start(&self, root: &[f32; 1]) -> (bool, bool) {
+        (root[0] >= self.goal, root[0] < self.floor)
+    }
+    fn advance(&self, p: &(bool, bool), _: &[f32; 1], states: &[[f32; 1]]) -> (bool, bool) {
+        states.iter().fold(*p, |(reached, fell), s| {
+            if reached || fell {
+                (reached, fell)
+            } else {
+                (s[0] >= self.goal, s[0] < self.floor)
+            }
+        })
+    }
+    fn is_success(&self, p: &(bool, bool)) -> bool {
+        p.0
+    }
+    fn is_dead(&self, p: &(bool, bool)) -> bool {
+        p.1
+    }
+}
+
+#[test]
+fn a_solved_or_dead_root_is_not_expanded() {
+    let plan = |start: f32, expand_solutions: bool| {
+        let cfg = PlannerConfig {
+            samples: 50,
+            durations: vec![1, 2, 3],
+            expand_solutions,
+            ..PlannerConfig::default()
+        };
+        let detector = ReachAboveFloor {
+            goal: 10.0,
+            floor: -5.0,
+        };
+        Belt::new(cfg, LineSampler, LineProp, Uniform::new(), detector)
+            .unwrap()
+            .plan([start], &mut PlanRng::seed_from_u64(3))
+            .unwrap()
+    };
+    // Solved at the root: the empty path at cost 0, and no edge is grown.
+    let r = plan(12.0, false);
+    assert_eq!(r.stop, StopReason::NothingToExpand);
+    assert_eq!(r.status, PlanStatus::Exact);
+    assert_eq!(
+        (r.stats.iterations, r.stats.nodes, r.solution.cost),
+        (0, 1, 0)
+    );
+    assert!(r.solution.tasks.is_empty());
+    // Asked to expand solutions, it does, and the root stays the cheapest.
+    let r = plan(12.0, true);
+    assert_eq!(r.stop, StopReason::Samples);
+    assert_eq!((r.stats.iterations, r.stats.nodes), (50, 51));
+    assert_eq!(r.solution.cost, 0);
+    // Dead at the root: nothing can succeed, so nothing is tried.
+    let r = plan(-8.0, false);
+    assert_eq!(r.stop, StopReason::NothingToExpand);
+    assert_eq!(r.status, PlanStatus::Approximate);
+    assert_eq!((r.stats.iterations, r.stats.nodes), (0, 1));
+    // A live root is searched as before.
+    let r = plan(0.0, false);
+    assert_eq!(r.stop, StopReason::Samples);
+    assert_eq!(r.stats.iterations, 50);
+}
+
 fn maze_config(selector: SelectorKind, propagator: PropagatorKind, seeds: u64) -> ExperimentConfig {
     ExperimentConfig {
         seeds,
