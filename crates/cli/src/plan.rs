@@ -646,8 +646,14 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             summary.unchecked
         );
     }
+    let rate = summary.pairs_per_hour().map_or(String::new(), |r| {
+        format!(
+            " in {:.1} s on {} threads ({r:.0} pairs per hour)",
+            summary.seconds, summary.threads
+        )
+    });
     println!(
-        "{} (method, chain) pairs run, {} already in {}",
+        "{} (method, chain) pairs run{rate}, {} already in {}",
         summary.ran,
         summary.skipped,
         args.out.display()

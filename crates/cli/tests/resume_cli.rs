@@ -95,7 +95,11 @@ fn records(path: &std::path::Path) -> Vec<serde_json::Value> {
         .lines()
         .map(|l| {
             let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("plan_seconds");
+            let v_map = v.as_object_mut().unwrap();
+            v_map.remove("plan_seconds");
+            v_map
+                .remove("seconds")
+                .expect("records carry their pair's wall time");
             v
         })
         .collect();
@@ -152,10 +156,9 @@ fn a_killed_belt_eval_resumes_to_the_same_records() {
     );
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(
-        said.contains(&format!(
-            "{} (method, chain) pairs run, {done} already in",
-            60 - done
-        )),
+        said.contains(&format!("{} (method, chain) pairs run in ", 60 - done))
+            && said.contains("pairs per hour)")
+            && said.contains(&format!(", {done} already in")),
         "{said}"
     );
     assert_eq!(records(&killed), records(&whole));

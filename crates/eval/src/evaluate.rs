@@ -300,6 +300,10 @@ pub struct EvalRecord {
     pub successes: usize,
     /// Planning wall time (s), planners only.
     pub plan_seconds: Option<f64>,
+    /// Wall time of the whole pair (s): planning and every execution (absent in records
+    /// written before the field existed). Pairs run side by side, one per thread.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
     /// Planned cost (control steps), planners only.
     pub cost: Option<u64>,
     /// Tree nodes (BELT) or edge rollouts (CEM).
@@ -378,6 +382,7 @@ pub fn run_one(
     models: &Models,
     cfg: &EvalConfig,
 ) -> Result<EvalRecord> {
+    let t_pair = std::time::Instant::now();
     let seed = chain_seed(cfg.seed, chain_index);
     let problem = ChainProblem::new(tasks.to_vec(), seed)?;
     let mut rec = EvalRecord {
@@ -392,6 +397,7 @@ pub fn run_one(
         replays: 0,
         successes: 0,
         plan_seconds: None,
+        seconds: None,
         cost: None,
         search_size: None,
         replans: None,
@@ -493,6 +499,7 @@ pub fn run_one(
             rec.successes = out.replays.iter().filter(|&&b| b).count();
         }
     }
+    rec.seconds = Some(t_pair.elapsed().as_secs_f64());
     Ok(rec)
 }
 
@@ -763,6 +770,20 @@ pub struct EvalSummary {
     /// before records carried them ([`EvalRecord::settings`]).
     #[serde(default)]
     pub unchecked: usize,
+    /// Wall time of the pairs run now (s), reading and checking the file aside.
+    #[serde(default)]
+    pub seconds: f64,
+    /// Threads the pairs ran on (one pair per thread at a time).
+    #[serde(default)]
+    pub threads: usize,
+}
+
+impl EvalSummary {
+    /// Pairs run per hour of wall time, the run's throughput on its threads (`None` when
+    /// nothing ran).
+    pub fn pairs_per_hour(&self) -> Option<f64> {
+        (self.ran > 0 && self.seconds > 0.0).then(|| self.ran as f64 * 3600.0 / self.seconds)
+    }
 }
 
 /// Runs every (method, chain) pair of the shard not yet in `out`, in parallel, appending one
@@ -828,6 +849,7 @@ pub fn run_eval(
         })?;
     let writer = Mutex::new(file);
     let ran = jobs.len();
+    let t_run = std::time::Instant::now();
     jobs.par_iter()
         .try_for_each(|(m, index, tasks)| -> Result<()> {
             let rec = run_one(m, *index, tasks, models, cfg)?;
@@ -853,5 +875,7 @@ pub fn run_eval(
         ran,
         cut_bytes,
         unchecked,
+        seconds: t_run.elapsed().as_secs_f64(),
+        threads: rayon::current_num_threads(),
     })
 }

@@ -48,6 +48,13 @@ pub struct MethodRow {
     pub plan_seconds: Option<f64>,
     /// Mean cost of found plans (control steps), planners only.
     pub mean_cost: Option<f64>,
+    /// Mean wall time of one (method, chain) pair (s), planning and executions, over the
+    /// records that carry it ([`EvalRecord::seconds`]); `None` when none does.
+    #[serde(default)]
+    pub chain_seconds: Option<f64>,
+    /// Records with a pair's wall time.
+    #[serde(default)]
+    pub chains_timed: usize,
 }
 
 /// Rates of one method on a subset of chains.
@@ -262,6 +269,8 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
                     .filter(|r| r.solution_found == Some(true))
                     .filter_map(|r| r.cost.map(|c| c as f64)),
             ),
+            chain_seconds: mean(all.iter().filter_map(|r| r.seconds)),
+            chains_timed: all.iter().filter(|r| r.seconds.is_some()).count(),
         });
         if let Some(row) = progress_row(method, &app, length) {
             progress.push(row);
@@ -549,6 +558,31 @@ impl Report {
                 opt(r.plan_seconds, |t| format!("{t:.2}")),
                 opt(r.mean_cost, |c| format!("{c:.0}")),
             );
+        }
+        if self.table1.iter().any(|r| r.chains_timed > 0) {
+            let _ = writeln!(
+                s,
+                "\n## Time per chain\n\nWall time of one (method, chain) pair, its plan and every execution included, as `belt eval` ran it (pairs side by side, one per thread); chains per hour are one thread's.\n"
+            );
+            let _ = writeln!(
+                s,
+                "| method | chains timed | plan time (s) | plan and executions (s) | chains per hour, one thread |"
+            );
+            let _ = writeln!(s, "|---|---|---|---|---|");
+            for r in self.table1.iter().filter(|r| r.chains_timed > 0) {
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} |",
+                    r.method,
+                    r.chains_timed,
+                    opt(r.plan_seconds, |t| format!("{t:.2}")),
+                    opt(r.chain_seconds, |t| format!("{t:.2}")),
+                    opt(r.chain_seconds.filter(|&t| t > 0.0), |t| format!(
+                        "{:.0}",
+                        3600.0 / t
+                    )),
+                );
+            }
         }
         let (sm, tm) = &self.table2_methods;
         let _ = writeln!(
@@ -913,6 +947,7 @@ mod tests {
             replays: if executed { 9 } else { 0 },
             successes,
             plan_seconds: found.map(|_| 0.1),
+            seconds: None,
             cost: None,
             search_size: None,
             policy: None,
@@ -961,6 +996,35 @@ mod tests {
             rep.markdown()
                 .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
         );
+    }
+
+    #[test]
+    fn time_per_chain_is_the_mean_pair_wall_time_of_the_records_that_carry_it() {
+        let timed = |method: &str, chain: usize, seconds: Option<f64>| EvalRecord {
+            seconds,
+            ..rec(method, chain, Some(false), 0)
+        };
+        let recs = vec![
+            timed("belt-task", 0, Some(2.0)),
+            timed("belt-task", 1, Some(4.0)),
+            // Written before records carried their wall time: not counted.
+            timed("belt-task", 2, None),
+            timed("cem-task", 0, None),
+        ];
+        let rep = report(&recs).unwrap();
+        let belt = &rep.table1[0];
+        assert_eq!((belt.chains_timed, belt.chain_seconds), (2, Some(3.0)));
+        let cem = &rep.table1[1];
+        assert_eq!((cem.chains_timed, cem.chain_seconds), (0, None));
+        let md = rep.markdown();
+        assert!(
+            md.contains("| belt-task | 2 | 0.10 | 3.00 | 1200 |"),
+            "{md}"
+        );
+        assert!(!md.contains("| cem-task | 0 |"), "{md}");
+        // Records without any wall time give no such table.
+        let old = report(&[timed("belt-task", 0, None)]).unwrap().markdown();
+        assert!(!old.contains("## Time per chain"), "{old}");
     }
 
     #[test]
