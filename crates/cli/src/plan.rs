@@ -503,10 +503,11 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
     /// `:tdc<d>`, `:oracle<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+replan<r>`, `+hold<h>`), cem-sim,
-    /// cem-task (optionally `+hold<h>`), lmp, chain-lmp.
+    /// cem-task (optionally `+hold<h>`), lmp, chain-lmp. The default is every row of the
+    /// paper's Table 1.
     #[arg(
         long,
-        default_value = "belt-task,belt-sim,cem-sim,cem-task,lmp,chain-lmp"
+        default_value = "belt-task,belt-sim,belt-action,cem-sim,cem-task,lmp,chain-lmp"
     )]
     methods: String,
     /// How many chains (drawn by --seed), or `all`.
