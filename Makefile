@@ -42,7 +42,7 @@ demo: setup
 	@# One results file per set of committed models: a rerun resumes, new models start afresh.
 	m=$$(cat models/*/*.safetensors models/*/*.json models/goals.json | sha256sum | cut -c1-12); \
 	./target/release/belt eval --methods belt-task,chain-lmp --chains $(DEMO_CHAINS) --seed 1 --out out/demo/eval-$$m.jsonl && \
-	./target/release/belt report out/demo/eval-$$m.jsonl --out out/demo/report | sed -n '1,8p'
+	./target/release/belt report out/demo/eval-$$m.jsonl --out out/demo/report | sed '/^## Table 2/,$$d'
 	@echo "pictures: out/demo/skills/, out/demo/plan/ (planned states), out/demo/execution/ (first execution)"
 
 # Regenerate every default model from fixed seeds (scripts/make-models.sh; ~3 h on 2 cores);
