@@ -18,15 +18,21 @@ pub struct ChainsArgs {
     json: bool,
 }
 
-/// Run `belt chains`.
-pub fn run(args: &ChainsArgs) -> Result<()> {
-    if args.length == 0 || args.length > symbolic::MAX_ENUMERATED_LENGTH {
+/// Refuses a `--length` outside the chain lengths the playground enumerates.
+pub(crate) fn check_length(length: usize) -> Result<()> {
+    let max = symbolic::MAX_ENUMERATED_LENGTH;
+    if length == 0 || length > max {
         bail!(
-            "--length {} is out of range; accepted: 1 to {}",
-            args.length,
-            symbolic::MAX_ENUMERATED_LENGTH
+            "--length {length} is out of range; accepted: 1 to {max} (the paper: 4; longer \
+             chains are too many to enumerate)"
         );
     }
+    Ok(())
+}
+
+/// Run `belt chains`.
+pub fn run(args: &ChainsArgs) -> Result<()> {
+    check_length(args.length)?;
     let all = chains(args.length);
     if args.list {
         for c in &all {

@@ -598,13 +598,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     let models = args
         .models
         .load(need_tdc, &learned, &args.planner.durations)?;
-    let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
-    if args.length == 0 || args.length > max {
-        bail!(
-            "--length {} is out of range; accepted: 1 to {max} (the paper: 4; longer chains are too many to enumerate)",
-            args.length
-        );
-    }
+    crate::chains::check_length(args.length)?;
     let chains = select_chains(args.length, count, args.seed);
     if chains.is_empty() {
         bail!("there are no valid chains of length {}", args.length);

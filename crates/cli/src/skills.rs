@@ -238,10 +238,10 @@ pub fn run(args: &SkillsArgs) -> Result<()> {
             seed,
             json,
         } => {
-            let max = belt_playground::symbolic::MAX_ENUMERATED_LENGTH;
-            if *count == 0 || *length == 0 || *length > max {
-                bail!("need --count ≥ 1 and --length in 1..={max} (got {count}, {length})");
+            if *count == 0 {
+                bail!("--count 0 runs no chain; give at least 1");
             }
+            crate::chains::check_length(*length)?;
             let report = chains_check(*count, *length, *seed)?;
             let rate = report.successes as f64 / report.trials.max(1) as f64;
             for f in &report.failures {

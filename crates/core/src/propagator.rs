@@ -9,8 +9,8 @@ pub enum EdgeKind {
     /// A simulator or a recursively applied action model returns this. A rollout may end
     /// short of its `steps` (e.g. one stopped where the simulation went unstable: the
     /// playground's simulator edge then holds only its start state again, an edge that did
-    /// nothing); the planner
-    /// judges the states given and still charges the edge its `steps` of cost.
+    /// nothing); the planner judges the states given and still charges the edge its `steps`
+    /// of cost.
     Trajectory,
     /// Only the end state. A task model that jumps `steps` control steps at once returns this.
     EndOnly,
