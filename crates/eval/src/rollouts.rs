@@ -352,6 +352,8 @@ pub fn collect_rollouts_with(
     if count == 0 {
         return bad("count", "0".into(), "at least 1 rollout");
     }
+    // The message below spells out belt_core::MAX_DURATION: keep them together.
+    const _: () = assert!(belt_core::MAX_DURATION == 108_000);
     if cfg.horizons.is_empty()
         || cfg
             .horizons
