@@ -504,7 +504,8 @@ pub fn run_one(
 }
 
 /// Reads the records of one or more JSONL files (shards merge by concatenation). A partly
-/// written last line (a killed run) is ignored; any other malformed line is an error.
+/// written last line (the start of a record a killed run left) is ignored; any other
+/// malformed line is an error.
 pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
     let mut out = Vec::new();
     for p in paths {
@@ -556,12 +557,11 @@ enum LastLine {
     /// The start of a record that a killed run left half written: the file is cut to `keep`
     /// bytes.
     Torn { keep: usize },
-    /// Neither a record nor the start of one: line `line` (1-based).
-    Other { line: usize },
 }
 
-/// Parses the text of a results file: the records of its complete lines (a line that is not
-/// a record is an error, `line N: why`), and what its last line without a newline is.
+/// Parses the text of a results file: the records of its complete lines, and what its last
+/// line without a newline is. A complete line that is not a record, or a last line that is
+/// neither a record nor the start of one, is an error (`line N: why`).
 fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine), String> {
     let keep = if text.is_empty() || text.ends_with('\n') {
         text.len()
@@ -588,9 +588,10 @@ fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine),
     {
         LastLine::Torn { keep }
     } else {
-        LastLine::Other {
-            line: text[..keep].lines().count() + 1,
-        }
+        return Err(format!(
+            "line {} is neither a record nor the start of one",
+            text[..keep].lines().count() + 1
+        ));
     };
     Ok((records, last))
 }
@@ -614,13 +615,7 @@ fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
         ),
     };
     let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
-    let (records, last) = parse_results(text).map_err(not_results)?;
-    if let LastLine::Other { line } = last {
-        return Err(not_results(format!(
-            "line {line} is neither a record nor the start of one"
-        )));
-    }
-    Ok((records, last))
+    parse_results(text).map_err(not_results)
 }
 
 /// Mends the end of `path` as [`read_for_append`] found it; returns the bytes cut.
@@ -630,7 +625,7 @@ fn mend_last_line(path: &Path, last: LastLine) -> Result<usize> {
         source,
     };
     match last {
-        LastLine::Complete | LastLine::Other { .. } => Ok(0),
+        LastLine::Complete => Ok(0),
         LastLine::NoNewline => {
             let mut f = OpenOptions::new().append(true).open(path).map_err(io)?;
             f.write_all(b"\n").map_err(io)?;

@@ -448,6 +448,16 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         std::fs::read_to_string(&one_line).unwrap(),
         "{\"chain\":\"open_drawer\"}"
     );
+    // `belt report` reads by the same rules: the start of a record that a killed run left is
+    // ignored, a last line that is neither a record nor the start of one is an error.
+    let torn_file = dir.path().join("torn.jsonl");
+    std::fs::write(&torn_file, format!("{first}{torn}")).unwrap();
+    assert_eq!(read_records(&[&torn_file]).unwrap().len(), 4);
+    let e = read_records(&[&one_line]).unwrap_err().to_string();
+    assert!(
+        e.contains("line 1 is neither a record nor the start of one"),
+        "{e}"
+    );
     // Shards partition the chains.
     let a = dir.path().join("a.jsonl");
     let b = dir.path().join("b.jsonl");
