@@ -11,11 +11,13 @@ setup:
 build: setup
 	$(CARGO) build --release --workspace
 
-# Format check, lints as errors, then every test (release: the planner tests plan thousands of
-# nodes and the physics tests step MuJoCo; optimised they run in seconds).
+# Format check, lints as errors, the API docs with broken links as errors, then every test
+# (release: the planner tests plan thousands of nodes and the physics tests step MuJoCo;
+# optimised they run in seconds).
 test: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps
 	$(CARGO) test --workspace --release
 
 # The main job (a few minutes on 2 cores, committed models, no training):

@@ -4,7 +4,7 @@
 //! The simulation side: [`scene`] (the embedded MJCF and its constants), [`env`](mod@env) (the
 //! [`Playground`] environment: reset, 30 Hz step, observation, save/restore), [`layout`] (the
 //! versioned observation layout and its hash) and [`scene_config`] (symbolic and explicit
-//! start configurations). The task side: [`task`], [`symbolic`], [`detect`] (the 18 task
+//! start configurations). The task side: [`task`], [`symbolic`], [`detect`](mod@detect) (the 18 task
 //! detectors and the chain detector) and [`skills`] (scripted closed-loop controllers).
 #![warn(missing_docs)]
 

@@ -14,7 +14,7 @@
 //! into the open drawer). The sweep detectors reject a carried block.
 //!
 //! [`skills_check`] and [`chains_check`] run the skills from random valid starts and judge them
-//! with the task and chain detectors of [`crate::detect`], never by the skill's own word.
+//! with the task and chain detectors of [`crate::detect`](mod@crate::detect), never by the skill's own word.
 
 use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, PI};
