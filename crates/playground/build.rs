@@ -6,14 +6,18 @@
 //! `scripts/setup-mujoco.sh` installs libmujoco.so.3.17.0), points mujoco-rs's
 //! `MUJOCO_DYNAMIC_LINK_DIR` at `link/` (a linker script forwarding to that library, so that
 //! mujoco-rs's own presence check passes and this one can explain what to do), and adds
-//! `$ORIGIN`-relative runpaths to every executable under `target/`. The absolute runpath here is
-//! a fallback for when a `RUSTFLAGS` variable replaces those flags or the target dir is elsewhere.
+//! `$ORIGIN`-relative runpaths to every executable under `target/`. The absolute runpath
+//! (runpath.rs, shared with belt-eval's and belt's build scripts) is a fallback for when a
+//! `RUSTFLAGS` variable replaces those flags or the binary lives outside `target/`.
 use std::path::{Path, PathBuf};
+
+mod runpath;
 
 const LIB_FILE: &str = "libmujoco.so.3.17.0";
 
 fn main() {
     println!("cargo::rerun-if-changed=build.rs");
+    println!("cargo::rerun-if-changed=runpath.rs");
     println!("cargo::rerun-if-env-changed=BELT_MUJOCO_LIB_DIR");
     println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
 
@@ -42,9 +46,7 @@ fn main() {
         );
     }
     println!("cargo::rustc-link-search=native={}", lib_dir.display());
-    if std::env::var("CARGO_CFG_TARGET_OS").as_deref() == Ok("linux") {
-        println!("cargo::rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
-    }
+    runpath::emit();
 }
 
 fn canonical(path: &Path) -> PathBuf {
