@@ -45,6 +45,10 @@ pub use success::{SuccessDetector, check_trajectory};
 pub use task::TaskSampler;
 pub use temporal::{NUM_BINS, TemporalBins, TemporalDistance};
 pub use tree::{Node, NodeId, Tree};
+/// The `rand` and `rand_chacha` this crate's [`PlanRng`] comes from: a domain built on another
+/// version of `rand` would not get `Rng`/`SeedableRng` for it, so use these (or depend on the
+/// same versions, rand 0.9 and rand_chacha 0.9).
+pub use {rand, rand_chacha};
 
 /// The random number generator every stochastic entry point takes. ChaCha8 is fast, portable
 /// and gives the same stream on every platform, so a seed fully determines a plan.
