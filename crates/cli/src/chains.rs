@@ -10,7 +10,7 @@ pub struct ChainsArgs {
     /// Chain length k.
     #[arg(long, default_value_t = 4)]
     length: usize,
-    /// Print every chain (one per line, tasks joined by " -> ").
+    /// Print every chain, one per line, its tasks joined by commas as `--chain` takes them.
     #[arg(long)]
     list: bool,
     /// Print `{"length":k,"count":N}` as the last line.
@@ -36,7 +36,8 @@ pub fn run(args: &ChainsArgs) -> Result<()> {
     let all = chains(args.length);
     if args.list {
         for c in &all {
-            println!("{c}");
+            let names: Vec<&str> = c.tasks.iter().map(|t| t.name()).collect();
+            println!("{}", names.join(","));
         }
     }
     if args.json {

@@ -69,7 +69,41 @@ pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("creating the folder {}: {e}", dir.display()))
 }
 
+/// Creates the frames folder `dir` and removes the frames an earlier run left there
+/// (`<prefix>_*.png`), so the folder holds one run's frames; other files are left alone.
+pub(crate) fn frames_folder(dir: &std::path::Path, prefix: &str) -> Result<()> {
+    create_folder(dir)?;
+    let read = |e: std::io::Error| anyhow::anyhow!("reading the folder {}: {e}", dir.display());
+    let mut removed = 0;
+    for entry in std::fs::read_dir(dir).map_err(read)? {
+        let path = entry.map_err(read)?.path();
+        let ours = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+            n.strip_prefix(prefix)
+                .is_some_and(|r| r.starts_with('_') && r.ends_with(".png"))
+        });
+        if ours && path.is_file() {
+            std::fs::remove_file(&path)
+                .map_err(|e| anyhow::anyhow!("removing the old frame {}: {e}", path.display()))?;
+            removed += 1;
+        }
+    }
+    if removed > 0 {
+        eprintln!(
+            "removed {removed} {prefix}_*.png frames of an earlier run from {}",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
 fn main() {
+    // Output piped into a reader that stops early (`belt chains --list | head`) ends the
+    // process quietly, as other command-line tools do, instead of a panic in `println!`.
+    #[cfg(unix)]
+    // SAFETY: restoring the default action of SIGPIPE, before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("BELT_LOG")
@@ -80,8 +114,15 @@ fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("error: {e}");
+        // A message that already quotes its cause (an I/O error's text) is not followed by it
+        // again.
+        let mut last = e.to_string();
         for cause in e.chain().skip(1) {
-            eprintln!("  caused by: {cause}");
+            let text = cause.to_string();
+            if !last.contains(&text) {
+                eprintln!("  caused by: {text}");
+            }
+            last = text;
         }
         std::process::exit(1);
     }
@@ -105,5 +146,43 @@ fn run(cli: Cli) -> Result<()> {
         Command::Report(args) => plan::report_cmd(&args),
         Command::TaskModel(args) => dynamics::task_model(&args),
         Command::ActionModel(args) => dynamics::action_model(&args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_frames_folder_loses_only_the_earlier_runs_frames_of_its_prefix() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        for f in [
+            "exec_00030.png",
+            "exec_00060.png",
+            "plan_node_00001.png",
+            "exec.png",
+        ] {
+            std::fs::write(d.join(f), b"png").unwrap();
+        }
+        std::fs::write(d.join("exec_notes.txt"), b"mine").unwrap();
+        std::fs::create_dir(d.join("exec_dir.png")).unwrap();
+        super::frames_folder(d, "exec").unwrap();
+        let mut left: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [
+                "exec.png",
+                "exec_dir.png",
+                "exec_notes.txt",
+                "plan_node_00001.png"
+            ]
+        );
+        // A folder that does not exist yet is made; a file in its place is refused.
+        super::frames_folder(&d.join("new"), "exec").unwrap();
+        assert!(d.join("new").is_dir());
+        assert!(super::frames_folder(&d.join("exec_notes.txt"), "exec").is_err());
     }
 }

@@ -17,14 +17,19 @@ use belt_learn::Tdc;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+/// BELT's default policy, the shipped GCBC.
+const DEFAULT_POLICY: &str = "models/policy-gcbc";
+
 /// Where the learned pieces are (defaults: the committed models).
 #[derive(Debug, Args, Clone)]
 pub struct ModelArgs {
-    /// Policy folder (default: the Play-GCBC, the best goal reacher of the shipped policies,
-    /// docs/policy.md; with `models/policy`, the Play-LMP, each planned task also carries a
-    /// latent plan, as in the paper).
-    #[arg(long, default_value = "models/policy-gcbc")]
-    policy: PathBuf,
+    /// Policy folder [default: models/policy-gcbc, the Play-GCBC, the best goal reacher of the
+    /// shipped policies, docs/policy.md; `belt execute`: the policy the plan was made with].
+    /// With `models/policy`, the Play-LMP, each planned task also carries a latent plan, as in
+    /// the paper; plan with it with `--model sim` or `--model action`, as no task model of its
+    /// rollouts is shipped.
+    #[arg(long)]
+    policy: Option<PathBuf>,
     /// Temporal distance classifier folder (TDC-cutoff selector).
     #[arg(long, default_value = "models/tdc")]
     tdc: PathBuf,
@@ -40,14 +45,45 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
+    /// The policy folder: `--policy`, or the shipped GCBC.
+    fn policy_dir(&self) -> PathBuf {
+        self.policy
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(DEFAULT_POLICY))
+    }
+
     /// Loads the models the run uses: the TDC where `need_tdc`, the task and action models of
     /// `kinds` (the task model checked against the policy). A folder the run does not use
     /// is not read.
     fn load(&self, need_tdc: bool, kinds: &[ModelKind], durations: &[u32]) -> Result<Models> {
         let need_task = kinds.contains(&ModelKind::Task);
+        let need_action = kinds.contains(&ModelKind::Action);
         let layout = layout_info();
-        let policy = load_policy(&self.policy)
-            .with_context(|| format!("loading the policy from {}", self.policy.display()))?;
+        let policy_dir = self.policy_dir();
+        // The defaults are relative to the repository root: a run from elsewhere (no models/
+        // here) is told so, not only that a folder is missing.
+        let used = [
+            ("--policy", &policy_dir, true),
+            ("--tdc", &self.tdc, need_tdc),
+            ("--goals", &self.goals, true),
+            ("--task-model", &self.task_model, need_task),
+            ("--action-model", &self.action_model, need_action),
+        ];
+        let elsewhere = !Path::new("models").is_dir();
+        if let Some((flag, path, _)) = used
+            .iter()
+            .find(|(_, p, needed)| elsewhere && *needed && p.is_relative() && !p.exists())
+        {
+            let cwd =
+                std::env::current_dir().map_or_else(|_| "?".into(), |d| d.display().to_string());
+            bail!(
+                "{flag} {} does not exist in {cwd}; the default models are under the repository's \
+                 models/: run from the repository root, or give {flag} a path to the folder",
+                path.display()
+            );
+        }
+        let policy = load_policy(&policy_dir)
+            .with_context(|| format!("loading the policy from {}", policy_dir.display()))?;
         let tdc = if need_tdc {
             Some(Arc::new(
                 Tdc::load_for_layout(&self.tdc, &layout)
@@ -66,7 +102,7 @@ impl ModelArgs {
             &self.task_model,
             &self.action_model,
             need_task,
-            kinds.contains(&ModelKind::Action),
+            need_action,
         )
         .context("loading the learned models the run uses")?;
         if let Some(tm) = &learned.task {
@@ -85,7 +121,7 @@ impl ModelArgs {
                      policy in {} has {have} ({}); give a task model trained on this policy's \
                      rollouts with --task-model, or its own policy with --policy",
                     self.task_model.display(),
-                    self.policy.display(),
+                    policy_dir.display(),
                     if have == 0 { "a GCBC" } else { "a Play-LMP" }
                 );
             }
@@ -110,7 +146,7 @@ pub struct PlannerArgs {
     durations: Vec<u32>,
     /// TDC cutoff (control steps) of the `tdc` selector, and of eval methods without a
     /// selector suffix [default: 64, the paper's].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     d_cutoff: Option<f64>,
 }
 
@@ -216,10 +252,11 @@ pub struct PlanArgs {
     /// Seed of the plan.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Write the plan here (JSON).
+    /// Write the plan here (JSON; a file already there is replaced).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Draw each planned node's (predicted) state into this folder (plan_node_K.png).
+    /// Draw each planned node's (predicted) state into this folder (plan_node_K.png; an earlier
+    /// run's plan_node_*.png there are removed first).
     #[arg(long)]
     frames: Option<PathBuf>,
     /// Print a summary as one JSON object on the last line.
@@ -231,7 +268,7 @@ pub struct PlanArgs {
 /// settled scene: buttons released, nothing moving), so model predictions can be drawn too.
 fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> Result<usize> {
     use belt_playground::render::{Camera, render_png};
-    crate::create_folder(dir)?;
+    crate::frames_folder(dir, prefix)?;
     let mut env = belt_playground::Playground::new()?;
     let camera = Camera::default();
     let mut n = 0;
@@ -291,7 +328,8 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         compose: args.compose,
         shortcut: args.shortcut,
     };
-    let out = plan_chain(&problem, &models, &settings)?;
+    let mut out = plan_chain(&problem, &models, &settings)?;
+    out.policy_dir = Some(args.models.policy_dir());
     if let Some(path) = &args.out {
         write_json(path, &out)?;
     }
@@ -332,6 +370,14 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
+/// Whether `a` and `b` name the same existing file (or the same path, where either is missing).
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
+
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -355,7 +401,7 @@ pub struct ExecuteArgs {
     #[command(flatten)]
     models: ModelArgs,
     /// Draw the first execution into this folder: every `--every` steps and each edge's end
-    /// (exec_STEP.png).
+    /// (exec_STEP.png; an earlier run's exec_*.png there are removed first).
     #[arg(long)]
     frames: Option<PathBuf>,
     /// Frame interval (control steps) of `--frames`.
@@ -368,7 +414,8 @@ pub struct ExecuteArgs {
     /// node states: `{"state_names", "planned", "edge_ends", "executions": [{"success",
     /// "tasks_done", "edge_ends", "states"}]}` (`edge_ends[k]`: the step index of edge k's end
     /// state in `states`, whose entry 0 is the start; the top-level one as planned, each
-    /// execution's as executed), to compare where the plan and the executions part.
+    /// execution's as executed), to compare where the plan and the executions part. A file
+    /// already there is replaced; the plan itself is refused.
     #[arg(long)]
     trace: Option<PathBuf>,
     /// Edge timing. 1 (the paper): each edge runs its planned duration, open loop. h > 1: an
@@ -400,10 +447,40 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     if args.every == 0 {
         bail!("--every 0 is not a frame interval; give at least 1");
     }
+    if args
+        .trace
+        .as_deref()
+        .is_some_and(|t| same_file(t, &args.plan))
+    {
+        bail!(
+            "--trace {} is the plan being executed; give the trace another file",
+            args.plan.display()
+        );
+    }
+    // The plan's edges are tasks for the policy it was planned with: execute with that one.
+    let mut model_args = args.models.clone();
+    if model_args.policy.is_none() {
+        model_args.policy = plan.policy_dir.clone();
+    }
+    let policy_dir = model_args.policy_dir();
+    let policy = load_policy(&policy_dir)
+        .with_context(|| format!("loading the policy from {}", policy_dir.display()))?;
+    let hash = &policy.config().weights_hash;
+    if let Some(want) = plan.policy.as_ref().filter(|&w| w != hash) {
+        bail!(
+            "{} was planned with the policy of weights hash {want}{}, and the policy in {} has              weights hash {hash}; a plan's tasks are for the policy it was made with: leave out              --policy or give that policy's folder",
+            args.plan.display(),
+            plan.policy_dir
+                .as_ref()
+                .map(|d| format!(" (loaded from {})", d.display()))
+                .unwrap_or_default(),
+            policy_dir.display()
+        );
+    }
     let layout = layout_info();
     let traced = if args.replan > 0 {
         let need_tdc = matches!(plan.settings.selector, SelectorKind::Tdc { .. });
-        let models = args.models.load(
+        let models = model_args.load(
             need_tdc,
             &[plan.settings.model],
             &plan.settings.planner.durations,
@@ -422,7 +499,6 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             args.seed,
         )?
     } else {
-        let policy = load_policy(&args.models.policy)?;
         execute_traced(
             &plan.problem,
             &policy,

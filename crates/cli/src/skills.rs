@@ -44,7 +44,8 @@ enum SkillsCommand {
         /// Seed (start state and skill noise).
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Write PNG frames of the executed chain into this folder.
+        /// Write PNG frames of the executed chain into this folder (frame_STEP.png; an earlier
+        /// run's frame_*.png there are removed first).
         #[arg(long)]
         frames: Option<PathBuf>,
         /// With --frames: draw every this many control steps (and each task's last step).
@@ -138,7 +139,7 @@ fn run_chain(
     if let Some(dir) = frames {
         // Replay the recorded actions from the saved start (bit-identical, see the
         // save/restore tests) and draw every `every`-th step and each task's last one.
-        crate::create_folder(dir)?;
+        crate::frames_folder(dir, "frame")?;
         let camera = Camera::default();
         env.restore(&saved)?;
         let mut written = 0usize;

@@ -9,6 +9,22 @@ fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// A 3-sample simulator plan of `open_drawer` into `out`, with `extra` flags.
+fn sim_plan(out: &std::path::Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "plan",
+        "--chain",
+        "open_drawer",
+        "--model",
+        "sim",
+        "--samples",
+        "3",
+    ];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out.to_str().unwrap()]);
+    belt(&args)
+}
+
 #[test]
 fn a_task_model_plan_is_written_executed_and_reported() {
     let tmp = tempfile::tempdir().unwrap();
@@ -88,6 +104,29 @@ fn a_task_model_plan_is_written_executed_and_reported() {
         );
         assert_eq!(e["states"].as_array().unwrap().len() as u64, steps + 1);
     }
+    // The plan names its policy, and is executed with it: another policy is refused, and so
+    // is a trace that would overwrite the plan.
+    assert_eq!(plan_v["policy_dir"], "models/policy-gcbc");
+    assert_eq!(plan_v["policy"].as_str().map(str::len), Some(16));
+    let out = belt(&["execute", p, "--policy", "models/policy"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("was planned with the policy of weights hash"),
+        "{}",
+        stderr(&out)
+    );
+    let plan_text = std::fs::read_to_string(&plan).unwrap();
+    let out = belt(&["execute", p, "--trace", p]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("is the plan being executed"));
+    assert_eq!(std::fs::read_to_string(&plan).unwrap(), plan_text);
+    // A Play-LMP plan (a latent per task) executes with the Play-LMP without --policy.
+    let lmp = tmp.path().join("lmp.json");
+    let out = sim_plan(&lmp, &["--policy", "models/policy"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = belt(&["execute", lmp.to_str().unwrap(), "--replays", "1", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(last_json(&out)["replays"], 1);
 
     let res = tmp.path().join("r.jsonl");
     let r = res.to_str().unwrap();
@@ -196,22 +235,20 @@ fn bad_planning_input_is_a_clear_error() {
         let err = stderr(&out);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+    // Run away from the repository root (the test's working directory has no models/), the
+    // default model paths are missing, and the error says where they are.
+    let out = common::belt(&["plan", "--chain", "open_drawer"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(
+        err.contains("--policy models/policy-gcbc does not exist in")
+            && err.contains("run from the repository root"),
+        "{err}"
+    );
     // A model the run does not use is not read: a simulator plan with a task model folder
     // that holds no task model runs.
     let plan = tmp.path().join("sim.json");
-    let out = belt(&[
-        "plan",
-        "--chain",
-        "open_drawer",
-        "--model",
-        "sim",
-        "--samples",
-        "3",
-        "--task-model",
-        "models/tdc",
-        "--out",
-        plan.to_str().unwrap(),
-    ]);
+    let out = sim_plan(&plan, &["--task-model", "models/tdc"]);
     assert!(out.status.success(), "{}", stderr(&out));
 }
 

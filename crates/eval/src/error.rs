@@ -21,8 +21,8 @@ pub enum EvalError {
         /// Tries made.
         tries: usize,
     },
-    /// A parameter outside its range.
-    #[error("{name} = {value} is out of range; {accepted}")]
+    /// A parameter value that is not accepted.
+    #[error("invalid {name} {value}; accepted: {accepted}")]
     Parameter {
         /// Parameter name.
         name: &'static str,

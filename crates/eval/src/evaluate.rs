@@ -516,7 +516,9 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
         })?;
         let (records, _) = parse_results(&text).map_err(|reason| EvalError::Format {
             path: p.to_path_buf(),
-            reason,
+            reason: format!(
+                "{reason}; it is not a results file of `belt eval` (one JSON record per line)"
+            ),
         })?;
         out.extend(records);
     }

@@ -691,6 +691,15 @@ pub struct PlanOutput {
     pub aimed_edges: usize,
     /// Wall time of the plan (s).
     pub seconds: f64,
+    /// The weights hash of the policy the plan was made with: its edges are tasks for that
+    /// policy, so an execution with another is refused (`belt execute`). `None` in plans
+    /// written before plans carried it.
+    #[serde(default)]
+    pub policy: Option<String>,
+    /// The folder that policy was loaded from, where the caller knows it (`belt plan` records
+    /// its `--policy`; [`plan_chain`] leaves it `None`): `belt execute`'s default policy.
+    #[serde(default)]
+    pub policy_dir: Option<std::path::PathBuf>,
 }
 
 /// Plans `problem` with BELT.
@@ -828,6 +837,8 @@ pub fn plan_chain_from(
         edges_by_tasks_done: progress.edges,
         shape,
         seconds,
+        policy: Some(models.policy.config().weights_hash.clone()),
+        policy_dir: None,
     })
 }
 
