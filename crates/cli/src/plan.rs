@@ -468,7 +468,9 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     let hash = &policy.config().weights_hash;
     if let Some(want) = plan.policy.as_ref().filter(|&w| w != hash) {
         bail!(
-            "{} was planned with the policy of weights hash {want}{}, and the policy in {} has              weights hash {hash}; a plan's tasks are for the policy it was made with: leave out              --policy or give that policy's folder",
+            "{} was planned with the policy of weights hash {want}{}, and the policy in {} has \
+             weights hash {hash}; a plan's tasks are for the policy it was made with: leave out \
+             --policy or give that policy's folder",
             args.plan.display(),
             plan.policy_dir
                 .as_ref()
