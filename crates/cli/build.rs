@@ -4,5 +4,6 @@ mod runpath;
 
 fn main() {
     println!("cargo::rerun-if-changed=../playground/runpath.rs");
-    runpath::emit();
+    let manifest = std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_default();
+    runpath::emit(&std::path::Path::new(&manifest).join("../playground/link"));
 }

@@ -9,7 +9,7 @@
 //! `$ORIGIN`-relative runpaths to every executable under `target/`. The absolute runpath
 //! (runpath.rs, shared with belt-eval's and belt's build scripts) is a fallback for when a
 //! `RUSTFLAGS` variable replaces those flags or the binary lives outside `target/`.
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 mod runpath;
 
@@ -19,14 +19,12 @@ fn main() {
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-changed=runpath.rs");
     println!("cargo::rerun-if-env-changed=BELT_MUJOCO_LIB_DIR");
-    println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
 
     let manifest_dir = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_default());
     let shim_dir = manifest_dir.join("link");
-    let link_dir = std::env::var_os("MUJOCO_DYNAMIC_LINK_DIR").map(PathBuf::from);
     // Someone linking their own MuJoCo (their own MUJOCO_DYNAMIC_LINK_DIR, static, pkg-config)
     // is on their own; only the repository's setup is checked here.
-    if link_dir.as_deref().map(canonical) != Some(canonical(&shim_dir)) {
+    if !runpath::repository_mujoco(&shim_dir) {
         return;
     }
     let Some(lib_dir) = std::env::var_os("BELT_MUJOCO_LIB_DIR").map(PathBuf::from) else {
@@ -46,9 +44,5 @@ fn main() {
         );
     }
     println!("cargo::rustc-link-search=native={}", lib_dir.display());
-    runpath::emit();
-}
-
-fn canonical(path: &Path) -> PathBuf {
-    path.canonicalize().unwrap_or_else(|_| path.to_path_buf())
+    runpath::emit(&shim_dir);
 }

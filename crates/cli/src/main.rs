@@ -70,16 +70,20 @@ pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
 }
 
 /// Creates the frames folder `dir` and removes the frames an earlier run left there
-/// (`<prefix>_*.png`), so the folder holds one run's frames; other files are left alone.
+/// (`<prefix>_<digits>.png`), so the folder holds one run's frames; other files are left
+/// alone.
 pub(crate) fn frames_folder(dir: &std::path::Path, prefix: &str) -> Result<()> {
     create_folder(dir)?;
     let read = |e: std::io::Error| anyhow::anyhow!("reading the folder {}: {e}", dir.display());
     let mut removed = 0;
     for entry in std::fs::read_dir(dir).map_err(read)? {
         let path = entry.map_err(read)?.path();
+        // `<prefix>_<digits>.png`, the names belt gives its frames.
         let ours = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
             n.strip_prefix(prefix)
-                .is_some_and(|r| r.starts_with('_') && r.ends_with(".png"))
+                .and_then(|r| r.strip_prefix('_'))
+                .and_then(|r| r.strip_suffix(".png"))
+                .is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
         });
         if ours && path.is_file() {
             std::fs::remove_file(&path)
@@ -89,7 +93,7 @@ pub(crate) fn frames_folder(dir: &std::path::Path, prefix: &str) -> Result<()> {
     }
     if removed > 0 {
         eprintln!(
-            "removed {removed} {prefix}_*.png frames of an earlier run from {}",
+            "removed {removed} {prefix}_<step>.png frames of an earlier run from {}",
             dir.display()
         );
     }
@@ -160,6 +164,8 @@ mod tests {
             "exec_00060.png",
             "plan_node_00001.png",
             "exec.png",
+            "exec_final.png",
+            "exec_.png",
         ] {
             std::fs::write(d.join(f), b"png").unwrap();
         }
@@ -175,7 +181,9 @@ mod tests {
             left,
             [
                 "exec.png",
+                "exec_.png",
                 "exec_dir.png",
+                "exec_final.png",
                 "exec_notes.txt",
                 "plan_node_00001.png"
             ]

@@ -26,7 +26,8 @@ pub struct ModelArgs {
     /// Policy folder [default: models/policy-gcbc, the Play-GCBC, the best goal reacher of the
     /// shipped policies, docs/policy.md; `belt execute`: the policy the plan was made with].
     /// With `models/policy`, the Play-LMP, each planned task also carries a latent plan, as in
-    /// the paper; plan with it with `--model sim` or `--model action`, as no task model of its
+    /// the paper; it plans through the simulator or the action model (`belt plan --model sim`
+    /// or `action`, `belt eval` methods belt-sim and belt-action), as no task model of its
     /// rollouts is shipped.
     #[arg(long)]
     policy: Option<PathBuf>,
@@ -42,6 +43,27 @@ pub struct ModelArgs {
     /// Action model folder (`--model action`).
     #[arg(long, default_value = "models/action-model")]
     action_model: PathBuf,
+}
+
+/// The default model paths are relative to the repository root: a run from elsewhere (no
+/// `models/` here) that misses one of them, among the `(flag, path, used)` given, is told so,
+/// not only that a folder is missing.
+fn check_models_here(paths: &[(&str, &PathBuf, bool)]) -> Result<()> {
+    if Path::new("models").is_dir() {
+        return Ok(());
+    }
+    let missing = paths
+        .iter()
+        .find(|(_, p, used)| *used && p.starts_with("models") && !p.exists());
+    if let Some((flag, path, _)) = missing {
+        let cwd = std::env::current_dir().map_or_else(|_| "?".into(), |d| d.display().to_string());
+        bail!(
+            "{flag} {} does not exist in {cwd}; the default models are under the repository's \
+             models/: run from the repository root, or give {flag} a path to the folder",
+            path.display()
+        );
+    }
+    Ok(())
 }
 
 impl ModelArgs {
@@ -60,28 +82,13 @@ impl ModelArgs {
         let need_action = kinds.contains(&ModelKind::Action);
         let layout = layout_info();
         let policy_dir = self.policy_dir();
-        // The defaults are relative to the repository root: a run from elsewhere (no models/
-        // here) is told so, not only that a folder is missing.
-        let used = [
+        check_models_here(&[
             ("--policy", &policy_dir, true),
             ("--tdc", &self.tdc, need_tdc),
             ("--goals", &self.goals, true),
             ("--task-model", &self.task_model, need_task),
             ("--action-model", &self.action_model, need_action),
-        ];
-        let elsewhere = !Path::new("models").is_dir();
-        if let Some((flag, path, _)) = used
-            .iter()
-            .find(|(_, p, needed)| elsewhere && *needed && p.is_relative() && !p.exists())
-        {
-            let cwd =
-                std::env::current_dir().map_or_else(|_| "?".into(), |d| d.display().to_string());
-            bail!(
-                "{flag} {} does not exist in {cwd}; the default models are under the repository's \
-                 models/: run from the repository root, or give {flag} a path to the folder",
-                path.display()
-            );
-        }
+        ])?;
         let policy = load_policy(&policy_dir)
             .with_context(|| format!("loading the policy from {}", policy_dir.display()))?;
         let tdc = if need_tdc {
@@ -151,9 +158,16 @@ pub struct PlannerArgs {
 }
 
 impl PlannerArgs {
-    /// `--d-cutoff`, or the paper's 64.
-    fn d_cutoff(&self) -> f64 {
-        self.d_cutoff.unwrap_or(64.0)
+    /// `--d-cutoff`, or the paper's 64; a value that is not a positive finite number of
+    /// control steps is refused here, before any model is loaded.
+    fn d_cutoff(&self) -> Result<f64> {
+        let d = self.d_cutoff.unwrap_or(64.0);
+        if !(d.is_finite() && d > 0.0) {
+            bail!(
+                "--d-cutoff {d} is invalid; give a positive finite number of control steps (e.g. 64, the paper's)"
+            );
+        }
+        Ok(d)
     }
 
     fn config(&self) -> PlannerConfig {
@@ -291,7 +305,7 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
 /// Run `belt plan`.
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
-    let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff())?;
+    let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff()?)?;
     if !matches!(selector, SelectorKind::Tdc { .. }) {
         // Flags of the TDC selector's that this run does not use: say so, not nothing.
         if args.planner.d_cutoff.is_some() {
@@ -447,26 +461,43 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     if args.every == 0 {
         bail!("--every 0 is not a frame interval; give at least 1");
     }
-    if args
-        .trace
-        .as_deref()
-        .is_some_and(|t| same_file(t, &args.plan))
-    {
+    if let Some(t) = args.trace.as_deref().filter(|t| same_file(t, &args.plan)) {
         bail!(
             "--trace {} is the plan being executed; give the trace another file",
-            args.plan.display()
+            t.display()
         );
     }
     // The plan's edges are tasks for the policy it was planned with: execute with that one.
     let mut model_args = args.models.clone();
-    if model_args.policy.is_none() {
+    let from_plan = model_args.policy.is_none() && plan.policy_dir.is_some();
+    if from_plan {
         model_args.policy = plan.policy_dir.clone();
     }
     let policy_dir = model_args.policy_dir();
-    let policy = load_policy(&policy_dir)
-        .with_context(|| format!("loading the policy from {}", policy_dir.display()))?;
+    check_models_here(&[("--policy", &policy_dir, true)])?;
+    let policy = load_policy(&policy_dir).with_context(|| {
+        if from_plan {
+            format!(
+                "loading the policy from {}, the folder {} was planned with (relative to where \
+                 `belt plan` ran); give its policy with --policy",
+                policy_dir.display(),
+                args.plan.display()
+            )
+        } else {
+            format!("loading the policy from {}", policy_dir.display())
+        }
+    })?;
     let hash = &policy.config().weights_hash;
     if let Some(want) = plan.policy.as_ref().filter(|&w| w != hash) {
+        if from_plan {
+            bail!(
+                "{} was planned with the policy of weights hash {want}, and its folder {} now \
+                 holds weights hash {hash}; give the folder of the policy it was planned with \
+                 with --policy",
+                args.plan.display(),
+                policy_dir.display()
+            );
+        }
         bail!(
             "{} was planned with the policy of weights hash {want}{}, and the policy in {} has \
              weights hash {hash}; a plan's tasks are for the policy it was made with: leave out \
@@ -476,6 +507,31 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
                 .as_ref()
                 .map(|d| format!(" (loaded from {})", d.display()))
                 .unwrap_or_default(),
+            policy_dir.display()
+        );
+    }
+    // A plan written before plans named their policy: its latents still tell a Play-LMP's
+    // plan (a latent per task) from a GCBC's (none).
+    if plan.policy.is_none() {
+        let other = plan.edges.iter().find(|e| e.z.len() != policy.latent_dim());
+        if let Some(latent) = other.map(|e| e.z.len()) {
+            bail!(
+                "{} names no policy (it was written before plans did), and its tasks carry \
+                 {latent}-entry latent plans while the policy in {} takes {}; give the policy \
+                 it was planned with with --policy ({})",
+                args.plan.display(),
+                policy_dir.display(),
+                policy.latent_dim(),
+                if latent == 0 {
+                    "a GCBC, such as models/policy-gcbc"
+                } else {
+                    "a Play-LMP, such as models/policy"
+                }
+            );
+        }
+        eprintln!(
+            "note: {} names no policy (it was written before plans did); executing it with {}",
+            args.plan.display(),
             policy_dir.display()
         );
     }
@@ -617,10 +673,11 @@ pub struct EvalArgs {
 
 /// Run `belt eval`.
 pub fn eval(args: &EvalArgs) -> Result<()> {
+    let d_cutoff = args.planner.d_cutoff()?;
     let methods = args
         .methods
         .split(',')
-        .map(|m| Method::parse(m.trim(), args.planner.d_cutoff()))
+        .map(|m| Method::parse(m.trim(), d_cutoff))
         .collect::<std::result::Result<Vec<_>, _>>()?;
     let takes_default = |m: &str| {
         let body = m.trim().split('+').next().unwrap_or_default();

@@ -13,6 +13,43 @@ fn chains_prints_the_pinned_count_as_json() {
 }
 
 #[test]
+fn the_chain_list_is_in_the_form_chain_flags_take_and_a_closed_pipe_ends_it_quietly() {
+    let out = belt(&["chains", "--length", "2", "--list"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let first = text.lines().next().unwrap();
+    assert_eq!(first.split(',').count(), 2, "{first}");
+    // The first listed chain is accepted by --chain as printed.
+    let out = belt(&["skills", "run", "--chain", first, "--seed", "1", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // A reader that stops after one line (`| head -1`) ends the run without a panic.
+    use std::io::Read;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_belt"))
+        .args(["chains", "--length", "4", "--list"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = [0u8; 16];
+    child.stdout.take().unwrap().read_exact(&mut line).unwrap();
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(!err.contains("panicked"), "{err}");
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status:?}");
+}
+
+#[test]
 fn an_unknown_task_lists_the_valid_names() {
     let out = belt(&["skills", "run", "--chain", "open_drawer,push_reed"]);
     assert_eq!(out.status.code(), Some(1));

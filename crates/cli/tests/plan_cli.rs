@@ -9,6 +9,15 @@ fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// Copies the files of the flat folder `from` into `to` (made if missing).
+fn copy_folder(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
 /// A 3-sample simulator plan of `open_drawer` into `out`, with `extra` flags.
 fn sim_plan(out: &std::path::Path, extra: &[&str]) -> Output {
     let mut args = vec![
@@ -116,10 +125,26 @@ fn a_task_model_plan_is_written_executed_and_reported() {
         stderr(&out)
     );
     let plan_text = std::fs::read_to_string(&plan).unwrap();
-    let out = belt(&["execute", p, "--trace", p]);
+    let same = tmp.path().join(".").join("plan.json");
+    let out = belt(&["execute", p, "--trace", same.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("is the plan being executed"));
     assert_eq!(std::fs::read_to_string(&plan).unwrap(), plan_text);
+    // A policy folder that now holds other weights than the plan was made with is refused,
+    // naming the folder the plan recorded.
+    let mine = tmp.path().join("my-policy");
+    copy_folder(&common::root().join("models/policy-gcbc"), &mine);
+    let mine_plan = tmp.path().join("mine.json");
+    let out = sim_plan(&mine_plan, &["--policy", mine.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    copy_folder(&common::root().join("models/policy"), &mine);
+    let out = belt(&["execute", mine_plan.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("now holds weights hash"),
+        "{}",
+        stderr(&out)
+    );
     // A Play-LMP plan (a latent per task) executes with the Play-LMP without --policy.
     let lmp = tmp.path().join("lmp.json");
     let out = sim_plan(&lmp, &["--policy", "models/policy"]);
@@ -127,6 +152,26 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     let out = belt(&["execute", lmp.to_str().unwrap(), "--replays", "1", "--json"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(last_json(&out)["replays"], 1);
+    // The GCBC plan as written before plans named their policy: its latents (none) say it is
+    // not the Play-LMP's, and it runs with the default GCBC (with a note).
+    assert!(!plan_v["edges"].as_array().unwrap().is_empty());
+    let mut old = plan_v.clone();
+    let fields = old.as_object_mut().unwrap();
+    fields.remove("policy").unwrap();
+    fields.remove("policy_dir").unwrap();
+    let legacy = tmp.path().join("legacy.json");
+    std::fs::write(&legacy, old.to_string()).unwrap();
+    let l = legacy.to_str().unwrap();
+    let out = belt(&["execute", l, "--replays", "1", "--policy", "models/policy"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("names no policy") && stderr(&out).contains("a GCBC"),
+        "{}",
+        stderr(&out)
+    );
+    let out = belt(&["execute", l, "--replays", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("note:"), "{}", stderr(&out));
 
     let res = tmp.path().join("r.jsonl");
     let r = res.to_str().unwrap();
@@ -164,7 +209,11 @@ fn bad_planning_input_is_a_clear_error() {
     let r = r.to_str().unwrap();
     let none = tmp.path().join("none");
     let none = none.to_str().unwrap();
-    let cases: [(&[&str], &str); 12] = [
+    let cases: [(&[&str], &str); 13] = [
+        (
+            &["plan", "--chain", "open_drawer", "--d-cutoff", "-1"],
+            "--d-cutoff -1 is invalid; give a positive finite number",
+        ),
         (
             &["plan", "--chain", "open_drawer", "--model", "quantum"],
             "sim, task or action",

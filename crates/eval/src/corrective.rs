@@ -143,10 +143,9 @@ fn one_episode(
             None => {
                 redraws += 1;
                 if redraws > 50 {
-                    return Err(EvalError::Parameter {
-                        name: "corrective episode",
-                        value: format!("{k}: 50 draws turned the simulation unstable"),
-                        accepted: "a scene that stays stable",
+                    return Err(EvalError::Unstable {
+                        what: format!("corrective episode {k}"),
+                        tries: 50,
                     });
                 }
             }

@@ -31,6 +31,17 @@ pub enum EvalError {
         /// What is accepted.
         accepted: &'static str,
     },
+    /// A batched job kept turning the simulation unstable: a draw was redrawn `tries` times
+    /// in a row and each became unstable.
+    #[error(
+        "{what} made the simulation unstable {tries} times in a row; the policy or the scene does not stay stable there"
+    )]
+    Unstable {
+        /// What was being simulated (e.g. "rollout 5").
+        what: String,
+        /// Draws made.
+        tries: usize,
+    },
     /// A file or checkpoint written for another observation layout.
     #[error("{what} was written for observation layout {found}, this build uses {expected}")]
     Layout {

@@ -510,16 +510,18 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
     let mut out = Vec::new();
     for p in paths {
         let p = p.as_ref();
-        let text = std::fs::read_to_string(p).map_err(|source| EvalError::Io {
+        let bytes = std::fs::read(p).map_err(|source| EvalError::Io {
             path: p.to_path_buf(),
             source,
         })?;
-        let (records, _) = parse_results(&text).map_err(|reason| EvalError::Format {
+        let not_results = |reason: String| EvalError::Format {
             path: p.to_path_buf(),
             reason: format!(
                 "{reason}; it is not a results file of `belt eval` (one JSON record per line)"
             ),
-        })?;
+        };
+        let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
+        let (records, _) = parse_results(text).map_err(not_results)?;
         out.extend(records);
     }
     Ok(out)
@@ -545,9 +547,11 @@ pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
     })
 }
 
-/// Whether `line` is the start of a line [`run_eval`] writes (serde writes `method` first).
+/// Whether `line` is the start of a line [`run_eval`] writes (serde writes `method` first),
+/// however early it was cut.
 fn starts_like_a_record(line: &[u8]) -> bool {
-    line.starts_with(b"{\"method\":")
+    const START: &[u8] = b"{\"method\":";
+    line.starts_with(START) || START.starts_with(line)
 }
 
 /// What [`read_for_append`] found at the end of a results file, to mend before appending.
@@ -580,7 +584,7 @@ fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine),
         records.push(r);
     }
     let last = &text[keep..];
-    let last = if last.is_empty() {
+    let last = if last.trim().is_empty() {
         LastLine::Complete
     } else if let Ok(r) = serde_json::from_str::<EvalRecord>(last) {
         records.push(r);

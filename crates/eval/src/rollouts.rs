@@ -284,10 +284,9 @@ fn one_rollout(
         if unstable {
             redraws += 1;
             if redraws > 16 {
-                return Err(EvalError::Parameter {
-                    name: "rollout",
-                    value: format!("{k} (unstable 16 times in a row)"),
-                    accepted: "a policy that keeps the simulation stable",
+                return Err(EvalError::Unstable {
+                    what: format!("rollout {k}"),
+                    tries: 16,
                 });
             }
             continue;

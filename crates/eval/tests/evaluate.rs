@@ -453,6 +453,12 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let torn_file = dir.path().join("torn.jsonl");
     std::fs::write(&torn_file, format!("{first}{torn}")).unwrap();
     assert_eq!(read_records(&[&torn_file]).unwrap().len(), 4);
+    std::fs::write(&torn_file, format!("{first}{{\"met")).unwrap();
+    assert_eq!(read_records(&[&torn_file]).unwrap().len(), 4);
+    let binary = dir.path().join("binary.jsonl");
+    std::fs::write(&binary, [0xff, 0xfe, b'\n']).unwrap();
+    let e = read_records(&[&binary]).unwrap_err().to_string();
+    assert!(e.contains("not a results file"), "{e}");
     let e = read_records(&[&one_line]).unwrap_err().to_string();
     assert!(
         e.contains("line 1 is neither a record nor the start of one"),
