@@ -116,6 +116,25 @@ fn render_writes_pngs() {
 }
 
 #[test]
+fn an_error_that_quotes_its_cause_is_not_followed_by_it_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::belt_at_root(&[
+        "eval",
+        "--methods",
+        "chain-lmp",
+        "--chains",
+        "1",
+        "--replays",
+        "1",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("Is a directory").count(), 1, "{err}");
+}
+
+#[test]
 fn a_missing_data_folder_is_a_clear_error() {
     let out = belt(&[
         "train",
