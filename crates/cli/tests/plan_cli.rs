@@ -129,6 +129,11 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     let out = belt(&["execute", p, "--trace", same.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("is the plan being executed"));
+    let linked = tmp.path().join("linked.json");
+    std::fs::hard_link(&plan, &linked).unwrap();
+    let out = belt(&["execute", p, "--trace", linked.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(stderr(&out).contains("is the plan being executed"));
     assert_eq!(std::fs::read_to_string(&plan).unwrap(), plan_text);
     // A policy folder that now holds other weights than the plan was made with is refused,
     // naming the folder the plan recorded.
