@@ -510,18 +510,7 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
     let mut out = Vec::new();
     for p in paths {
         let p = p.as_ref();
-        let bytes = std::fs::read(p).map_err(|source| EvalError::Io {
-            path: p.to_path_buf(),
-            source,
-        })?;
-        let not_results = |reason: String| EvalError::Format {
-            path: p.to_path_buf(),
-            reason: format!(
-                "{reason}; it is not a results file of `belt eval` (one JSON record per line)"
-            ),
-        };
-        let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
-        let (records, _) = parse_results(text).map_err(not_results)?;
+        let (records, _) = read_results(p, "")?;
         out.extend(records);
     }
     Ok(out)
@@ -609,6 +598,12 @@ fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine),
 /// it is damaged). A last line without its newline is either a whole record or the start of
 /// one that a killed run left half written; anything else is refused.
 fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
+    read_results(path, ", and was left as it is: give another --out")
+}
+
+/// Reads and parses the results file `path` ([`parse_results`]); a file that is not one (not
+/// UTF-8, or a line that is no record) is an error ending with `advice`.
+fn read_results(path: &Path, advice: &str) -> Result<(Vec<EvalRecord>, LastLine)> {
     let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
         path: path.to_path_buf(),
         source,
@@ -616,8 +611,7 @@ fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
     let not_results = |reason: String| EvalError::Format {
         path: path.to_path_buf(),
         reason: format!(
-            "{reason}; it is not a results file of `belt eval` (one JSON record per line), \
-             and was left as it is: give another --out"
+            "{reason}; it is not a results file of `belt eval` (one JSON record per line){advice}"
         ),
     };
     let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
