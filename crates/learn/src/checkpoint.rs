@@ -34,6 +34,58 @@ pub struct CheckpointMetrics {
     pub val_loss: Option<f32>,
     /// Training wall time so far, seconds (summed over resumed runs).
     pub wall_s: f64,
+    /// The per-step figures summed since the last evaluation, for a run resumed between two
+    /// evaluations to report the same interval means as one that ran through (empty in a
+    /// checkpoint at an evaluation step and in a finished model).
+    #[serde(default, skip_serializing_if = "Interval::is_empty")]
+    pub interval: Interval,
+}
+
+/// Running sums of a training loop's per-step figures (its loss, then what else it averages
+/// per evaluation interval: the policy's NLL and KL, the TDC's accuracy) since its last
+/// evaluation.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    /// One sum per figure, in the training loop's order.
+    pub sums: Vec<f64>,
+    /// Training steps summed.
+    pub steps: usize,
+}
+
+impl Interval {
+    /// No step summed yet.
+    pub fn is_empty(&self) -> bool {
+        self.steps == 0
+    }
+
+    /// Adds one step's figures.
+    pub(crate) fn add(&mut self, figures: &[f64]) {
+        self.sums.resize(figures.len(), 0.0);
+        for (s, f) in self.sums.iter_mut().zip(figures) {
+            *s += f;
+        }
+        self.steps += 1;
+    }
+
+    /// The mean of figure `i` over the steps summed (0 before any step).
+    pub(crate) fn mean(&self, i: usize) -> f64 {
+        self.sums.get(i).copied().unwrap_or(0.0) / self.steps.max(1) as f64
+    }
+
+    /// The interval a run resumed from the checkpoint in `dir` goes on with: its saved sums,
+    /// which must hold `figures` sums when any step was summed.
+    pub(crate) fn resumed(&self, figures: usize, dir: &Path) -> Result<Self> {
+        if !self.is_empty() && self.sums.len() != figures {
+            return Err(LearnError::CorruptCheckpoint {
+                path: dir.to_path_buf(),
+                reason: format!(
+                    "its metrics' interval holds {} sums; this training loop keeps {figures}",
+                    self.sums.len()
+                ),
+            });
+        }
+        Ok(self.clone())
+    }
 }
 
 /// Contents of `policy.json`.
@@ -296,4 +348,31 @@ pub(crate) fn check_resume_key(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_interval_sums_means_and_checks_what_it_resumes() {
+        let mut i = Interval::default();
+        assert_eq!((i.is_empty(), i.mean(0)), (true, 0.0));
+        i.add(&[1.0, 4.0]);
+        i.add(&[3.0, 0.0]);
+        assert_eq!((i.steps, i.mean(0), i.mean(1)), (2, 2.0, 2.0));
+        assert_eq!(i.resumed(2, Path::new("ck")).unwrap(), i);
+        let e = i.resumed(3, Path::new("ck")).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("holds 2 sums; this training loop keeps 3"),
+            "{e}"
+        );
+        // A checkpoint written at an evaluation step (or before the field existed) has none.
+        assert!(Interval::default().resumed(3, Path::new("ck")).is_ok());
+        let m: CheckpointMetrics =
+            serde_json::from_str(r#"{"train_loss":1.0,"val_loss":null,"wall_s":2.0}"#).unwrap();
+        assert!(m.interval.is_empty());
+        assert!(!serde_json::to_string(&m).unwrap().contains("interval"));
+    }
 }

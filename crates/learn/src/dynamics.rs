@@ -42,7 +42,7 @@ use rand_chacha::rand_core::SeedableRng;
 use safetensors::SafeTensors;
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{self, CheckpointMetrics, OPTIM_FILE, ResumeKey};
+use crate::checkpoint::{self, CheckpointMetrics, Interval, OPTIM_FILE, ResumeKey};
 use crate::data::{LayoutInfo, PlayData, RolloutData, RolloutInfo};
 use crate::error::{LearnError, Result, io_err};
 use crate::model::{Mlp, Params, Source};
@@ -960,6 +960,8 @@ struct Start {
     resumed_from: Option<PathBuf>,
     /// (train loss, validation loss, validation RMSE) recorded in the checkpoint resumed from.
     metrics: (Option<f32>, Option<f32>, Option<f32>),
+    /// The training loss summed since the last evaluation, as the checkpoint recorded it.
+    interval: Interval,
 }
 
 fn start_run(
@@ -989,6 +991,7 @@ fn start_run(
             prior_wall: 0.0,
             resumed_from: None,
             metrics: (None, None, None),
+            interval: Interval::default(),
         });
     };
     let old = read_dynamics_config(dir, kind)?;
@@ -1018,6 +1021,7 @@ fn start_run(
         prior_wall: old.metrics.wall_s,
         resumed_from: Some(dir.clone()),
         metrics: (old.metrics.train_loss, old.metrics.val_loss, old.val_rmse),
+        interval: old.metrics.interval.resumed(1, dir)?,
     })
 }
 
@@ -1041,6 +1045,7 @@ fn train_dynamics(
         prior_wall,
         resumed_from,
         metrics: resumed_metrics,
+        interval: mut acc,
     } = start_run(cfg, &data, &base, &ck_root, &device)?;
     let mut last_good = resumed_from.clone();
     let delta_std = Tensor::from_vec(enc.norms.delta.std.clone(), enc.dims.state_dim, &device)?;
@@ -1066,6 +1071,7 @@ fn train_dynamics(
                 with_optim: bool,
                 step: usize,
                 metrics: (Option<f32>, Option<f32>, Option<f32>),
+                interval: &Interval,
                 base: &mut DynamicsCheckpointConfig|
      -> Result<()> {
         let mut weights = net.tensors();
@@ -1075,6 +1081,12 @@ fn train_dynamics(
             train_loss: metrics.0,
             val_loss: metrics.1,
             wall_s: prior_wall + start.elapsed().as_secs_f64(),
+            // A training checkpoint carries the interval; a finished model does not.
+            interval: if with_optim {
+                interval.clone()
+            } else {
+                Interval::default()
+            },
         };
         base.val_rmse = metrics.2;
         let opt = with_optim.then(|| adam.tensors(&net.params.vars));
@@ -1091,10 +1103,11 @@ fn train_dynamics(
                      adam: &Adam,
                      step: usize,
                      metrics,
+                     interval: &Interval,
                      base: &mut DynamicsCheckpointConfig|
      -> Result<PathBuf> {
         let dir = checkpoint::step_dir(&ck_root, step);
-        save(net, adam, &dir, true, step, metrics, base)?;
+        save(net, adam, &dir, true, step, metrics, interval, base)?;
         let all = checkpoint::list_checkpoints(&ck_root)?;
         for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
             std::fs::remove_dir_all(old).map_err(io_err(old))?;
@@ -1102,7 +1115,6 @@ fn train_dynamics(
         Ok(dir)
     };
 
-    let (mut acc, mut acc_n) = (0f64, 0usize);
     // A run resumed at its last step reports (and rewrites the final model with) the metrics
     // of the checkpoint it resumed from.
     let (mut last_train, mut last_val, mut last_rmse) = resumed_metrics;
@@ -1130,12 +1142,11 @@ fn train_dynamics(
         let grads = loss.backward()?;
         adam.step(&net.params.vars, &grads, cfg.grad_clip)?;
         step += 1;
-        acc += f64::from(value);
-        acc_n += 1;
+        acc.add(&[f64::from(value)]);
 
         let mut val_now = None;
         if step % cfg.eval_every == 0 || step == cfg.steps {
-            last_train = Some((acc / acc_n.max(1) as f64) as f32);
+            last_train = Some(acc.mean(0) as f32);
             if !val_batches.is_empty() {
                 let (mut vl, mut vr) = (0f64, 0f64);
                 for (vx, vy) in &val_batches {
@@ -1155,7 +1166,7 @@ fn train_dynamics(
                 fmt_opt(last_rmse),
                 prior_wall + start.elapsed().as_secs_f64()
             ))?;
-            (acc, acc_n) = (0.0, 0);
+            acc = Interval::default();
         }
         let elapsed = start.elapsed().as_secs_f64();
         let flow = progress(&TrainProgress {
@@ -1169,7 +1180,7 @@ fn train_dynamics(
         let stop = flow.is_break();
         if step % cfg.checkpoint_every == 0 || step == cfg.steps || stop {
             let m = (last_train, last_val, last_rmse);
-            last_good = Some(save_step(&net, &adam, step, m, &mut base)?);
+            last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
             last_saved = step;
         }
         if stop {
@@ -1179,13 +1190,13 @@ fn train_dynamics(
     }
     let m = (last_train, last_val, last_rmse);
     if last_saved != step || last_good.is_none() {
-        last_good = Some(save_step(&net, &adam, step, m, &mut base)?);
+        last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
     }
     let model_dir = if interrupted {
         last_good.unwrap_or_else(|| out_dir.join(kind.dir_name()))
     } else {
         let dir = out_dir.join(kind.dir_name());
-        save(&net, &adam, &dir, false, step, m, &mut base)?;
+        save(&net, &adam, &dir, false, step, m, &acc, &mut base)?;
         dir
     };
     let wall_s = start.elapsed().as_secs_f64();

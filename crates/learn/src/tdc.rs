@@ -43,7 +43,7 @@ use rayon::prelude::*;
 use safetensors::SafeTensors;
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{self, CheckpointMetrics, OPTIM_FILE, ResumeKey};
+use crate::checkpoint::{self, CheckpointMetrics, Interval, OPTIM_FILE, ResumeKey};
 use crate::data::{LayoutInfo, PlayData};
 use crate::error::{LearnError, Result, io_err};
 use crate::model::{Mlp, Params, Source};
@@ -671,7 +671,11 @@ pub fn train_tdc(
         start_step,
     )?;
 
-    let mut acc = (0f64, 0f64, 0usize);
+    // Loss and accuracy since the last evaluation (a resumed run goes on with its checkpoint's).
+    let mut acc = prior
+        .0
+        .interval
+        .resumed(2, last_good.as_deref().unwrap_or(out_dir))?;
     // A resumed run reports its checkpoint's metrics until it evaluates again.
     let (mut last_train, mut last_val, mut last_val_acc) =
         (prior.0.train_loss, prior.0.val_loss, prior.1);
@@ -684,6 +688,7 @@ pub fn train_tdc(
                 with_optim: bool,
                 step: usize,
                 metrics: (Option<f32>, Option<f32>, Option<f32>),
+                interval: &Interval,
                 base: &mut TdcCheckpointConfig|
      -> Result<()> {
         let mut weights = net.tensors();
@@ -693,6 +698,12 @@ pub fn train_tdc(
             train_loss: metrics.0,
             val_loss: metrics.1,
             wall_s: prior_wall + start.elapsed().as_secs_f64(),
+            // A training checkpoint carries the interval; a finished model does not.
+            interval: if with_optim {
+                interval.clone()
+            } else {
+                Interval::default()
+            },
         };
         base.val_accuracy = metrics.2;
         let opt = with_optim.then(|| adam.tensors(&net.params.vars));
@@ -709,10 +720,11 @@ pub fn train_tdc(
                      adam: &Adam,
                      step: usize,
                      metrics,
+                     interval: &Interval,
                      base: &mut TdcCheckpointConfig|
      -> Result<PathBuf> {
         let dir = checkpoint::step_dir(&ck_root, step);
-        save(net, adam, &dir, true, step, metrics, base)?;
+        save(net, adam, &dir, true, step, metrics, interval, base)?;
         let all = checkpoint::list_checkpoints(&ck_root)?;
         for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
             std::fs::remove_dir_all(old).map_err(io_err(old))?;
@@ -738,14 +750,11 @@ pub fn train_tdc(
         let grads = loss.backward()?;
         adam.step(&net.params.vars, &grads, cfg.grad_clip)?;
         step += 1;
-        acc.0 += f64::from(value);
-        acc.1 += f64::from(hit);
-        acc.2 += 1;
+        acc.add(&[f64::from(value), f64::from(hit)]);
 
         let mut val_now = None;
         if step % cfg.eval_every == 0 || step == cfg.steps {
-            let c = acc.2.max(1) as f64;
-            last_train = Some((acc.0 / c) as f32);
+            last_train = Some(acc.mean(0) as f32);
             if !val_batches.is_empty() {
                 let (mut tl, mut ta) = (0f64, 0f64);
                 for vb in &val_batches {
@@ -761,12 +770,12 @@ pub fn train_tdc(
             csv.append(&format!(
                 "{step},{},{},{},{},{:.3}",
                 fmt_opt(last_train),
-                fmt_opt(Some((acc.1 / c) as f32)),
+                fmt_opt(Some(acc.mean(1) as f32)),
                 fmt_opt(last_val),
                 fmt_opt(last_val_acc),
                 prior_wall + start.elapsed().as_secs_f64()
             ))?;
-            acc = (0.0, 0.0, 0);
+            acc = Interval::default();
         }
         let elapsed = start.elapsed().as_secs_f64();
         let flow = progress(&TrainProgress {
@@ -780,7 +789,7 @@ pub fn train_tdc(
         let stop = flow.is_break();
         if step % cfg.checkpoint_every == 0 || step == cfg.steps || stop {
             let m = (last_train, last_val, last_val_acc);
-            last_good = Some(save_step(&net, &adam, step, m, &mut base)?);
+            last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
             last_saved = step;
         }
         if stop {
@@ -790,13 +799,13 @@ pub fn train_tdc(
     }
     let m = (last_train, last_val, last_val_acc);
     if last_saved != step || last_good.is_none() {
-        last_good = Some(save_step(&net, &adam, step, m, &mut base)?);
+        last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
     }
     let tdc_dir = if interrupted {
         last_good.unwrap_or_else(|| out_dir.join(TDC_DIR))
     } else {
         let dir = out_dir.join(TDC_DIR);
-        save(&net, &adam, &dir, false, step, m, &mut base)?;
+        save(&net, &adam, &dir, false, step, m, &acc, &mut base)?;
         dir
     };
     let wall_s = start.elapsed().as_secs_f64();

@@ -18,7 +18,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{
-    self, CHECKPOINT_VERSION, CheckpointConfig, CheckpointMetrics, OPTIM_FILE, ResumeKey,
+    self, CHECKPOINT_VERSION, CheckpointConfig, CheckpointMetrics, Interval, OPTIM_FILE, ResumeKey,
     WEIGHTS_FILE,
 };
 use crate::data::PlayData;
@@ -1126,7 +1126,10 @@ pub fn train_on_data(
     let csv = Csv::open(out_dir.join(crate::train::LOSSES_CSV), start_step)?;
 
     let samples_per_step = cfg.batch * cfg.steps_per_window;
-    let mut acc = (0f64, 0f64, 0f64, 0usize); // loss, nll, kl, count
+    // Loss, NLL, KL since the last evaluation (a resumed run goes on with its checkpoint's).
+    let mut acc = prior
+        .interval
+        .resumed(3, last_good.as_deref().unwrap_or(out_dir))?;
     // A resumed run reports its checkpoint's losses until it evaluates again (a finished run
     // that is rerun reports its final ones).
     let mut last_train = prior.train_loss;
@@ -1140,6 +1143,7 @@ pub fn train_on_data(
                 step: usize,
                 train_loss: Option<f32>,
                 val_loss: Option<f32>,
+                interval: &Interval,
                 base: &mut CheckpointConfig|
      -> Result<PathBuf> {
         let mut weights = model.tensors();
@@ -1149,6 +1153,7 @@ pub fn train_on_data(
             train_loss,
             val_loss,
             wall_s: prior_wall + start.elapsed().as_secs_f64(),
+            interval: interval.clone(),
         };
         let dir = checkpoint::step_dir(&ck_root, step);
         let mut opt = adam.tensors(&model.params.vars);
@@ -1187,17 +1192,19 @@ pub fn train_on_data(
         if let Some(e) = &mut ema {
             e.update(&model.params.vars, step)?;
         }
-        acc.0 += f64::from(value);
-        acc.1 += f64::from(loss.nll.to_scalar::<f32>()?);
-        if let Some(kl) = &loss.kl {
-            acc.2 += f64::from(kl.to_scalar::<f32>()?);
-        }
-        acc.3 += 1;
+        let kl = match &loss.kl {
+            Some(kl) => f64::from(kl.to_scalar::<f32>()?),
+            None => 0.0,
+        };
+        acc.add(&[
+            f64::from(value),
+            f64::from(loss.nll.to_scalar::<f32>()?),
+            kl,
+        ]);
 
         let mut val_now = None;
         if step % cfg.eval_every == 0 || step == cfg.steps {
-            let c = acc.3.max(1) as f64;
-            last_train = Some((acc.0 / c) as f32);
+            last_train = Some(acc.mean(0) as f32);
             if !val_batches.is_empty() {
                 let mut tot = 0f64;
                 for vb in &val_batches {
@@ -1206,16 +1213,16 @@ pub fn train_on_data(
                 last_val = Some((tot / val_batches.len() as f64) as f32);
                 val_now = last_val;
             }
-            let kl = (cfg.arch == Arch::Lmp).then_some((acc.2 / c) as f32);
+            let kl = (cfg.arch == Arch::Lmp).then_some(acc.mean(2) as f32);
             csv.append(&format!(
                 "{step},{},{},{},{},{:.3}",
                 fmt_opt(last_train),
-                fmt_opt(Some((acc.1 / c) as f32)),
+                fmt_opt(Some(acc.mean(1) as f32)),
                 fmt_opt(kl),
                 fmt_opt(last_val),
                 prior_wall + start.elapsed().as_secs_f64()
             ))?;
-            acc = (0.0, 0.0, 0.0, 0);
+            acc = Interval::default();
         }
         let elapsed = start.elapsed().as_secs_f64();
         let flow = progress(&TrainProgress {
@@ -1235,6 +1242,7 @@ pub fn train_on_data(
                 step,
                 last_train,
                 last_val,
+                &acc,
                 &mut base_cfg,
             )?);
             last_saved = step;
@@ -1252,6 +1260,7 @@ pub fn train_on_data(
             step,
             last_train,
             last_val,
+            &acc,
             &mut base_cfg,
         )?);
     }
@@ -1272,6 +1281,7 @@ pub fn train_on_data(
             train_loss: last_train,
             val_loss: last_val,
             wall_s: prior_wall + start.elapsed().as_secs_f64(),
+            interval: Interval::default(),
         };
         checkpoint::write_checkpoint(&dir, &mut base_cfg, &weights, None)?;
         dir

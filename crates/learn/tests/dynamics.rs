@@ -5,6 +5,8 @@ use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
+mod common;
+
 use belt_learn::data::fnv1a64;
 use belt_learn::{
     ActionModel, DynamicsConfig, DynamicsKind, LayoutInfo, LearnError, PlayData, RolloutData,
@@ -254,6 +256,17 @@ fn resumed_run_equals_uninterrupted_run() {
     assert_eq!(
         strip(tmp.path().join("a/losses.csv")),
         strip(tmp.path().join("b/losses.csv"))
+    );
+    // Killed (not stopped) during the last save: the rerun resumes from step 6 and ends with
+    // the same weights and losses.
+    let torn = common::kill_during_last_save(&tmp.path().join("b"), k.files().0, &rest.model_dir);
+    let killed = train_task_model(&c, &d, &tmp.path().join("b"), go()).unwrap();
+    assert_eq!(killed.resumed_from, Some(6));
+    assert!(!torn.exists(), "the torn folder is replaced");
+    assert_eq!(weights(&full.model_dir, k), weights(&killed.model_dir, k));
+    assert_eq!(
+        common::losses_without_wall(&tmp.path().join("a")),
+        common::losses_without_wall(&tmp.path().join("b"))
     );
     // Rerunning a finished run changes nothing and reports the same metrics.
     let again = train_task_model(&c, &d, &tmp.path().join("b"), go()).unwrap();

@@ -3,6 +3,8 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
+mod common;
+
 use belt_core::{NUM_BINS, TemporalDistance};
 use belt_learn::{LearnError, Tdc, TdcConfig, synthetic, tdc_check, train_tdc};
 
@@ -105,6 +107,21 @@ fn resumed_run_equals_uninterrupted_run() {
             .collect::<Vec<_>>()
     };
     assert_eq!(strip(&a), strip(&b));
+    // Killed (not stopped) during the last save: the rerun resumes from step 3 and ends with
+    // the same weights and losses.
+    let torn =
+        common::kill_during_last_save(&tmp.path().join("b"), "tdc.safetensors", &rest.tdc_dir);
+    let killed = train_tdc(&c, &[d.as_path()], &tmp.path().join("b"), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap();
+    assert_eq!(killed.resumed_from, Some(3));
+    assert!(!torn.exists(), "the torn folder is replaced");
+    assert_eq!(weights(&full.tdc_dir), weights(&killed.tdc_dir));
+    assert_eq!(
+        common::losses_without_wall(&tmp.path().join("a")),
+        common::losses_without_wall(&tmp.path().join("b"))
+    );
     // Rerunning the finished run trains nothing and reports its final metrics.
     let again = train_tdc(&c, &[d.as_path()], &tmp.path().join("b"), |_| {
         ControlFlow::Continue(())

@@ -4,6 +4,8 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
+mod common;
+
 use belt_learn::checkpoint::{CONFIG_FILE, WEIGHTS_FILE, check_action_bounds};
 use belt_learn::synthetic;
 use belt_learn::train::{CHECKPOINTS_DIR, LOSSES_CSV};
@@ -304,6 +306,18 @@ fn same_seed_same_bytes_and_resume_matches_uninterrupted() {
         .map(|l| l.split(',').next().unwrap().to_string())
         .collect();
     assert_eq!(steps, ["20", "40", "60"]);
+
+    // Killed (not stopped) during the last save: the rerun resumes from step 40, drops the
+    // stale step-60 losses row, replaces the torn folder and ends with the same bytes.
+    let torn = common::kill_during_last_save(&c_dir, WEIGHTS_FILE, &second.policy_dir);
+    let killed = train_on_data(&cfg, &data, &c_dir, go()).unwrap();
+    assert_eq!((killed.resumed_from, killed.steps), (Some(40), 60));
+    assert!(!torn.exists(), "the torn folder is replaced");
+    assert!(wa == std::fs::read(killed.policy_dir.join(WEIGHTS_FILE)).unwrap());
+    assert_eq!(
+        common::losses_without_wall(&c_dir),
+        common::losses_without_wall(&tmp.path().join("a"))
+    );
 
     // Rerunning the finished run trains nothing and keeps its final losses, in the report and
     // in the policy it writes again.
