@@ -89,8 +89,13 @@ fn a_task_model_plan_is_written_executed_and_reported() {
         .iter()
         .map(|e| e["steps"].as_u64().unwrap())
         .sum();
+    assert!(
+        steps > 0,
+        "the plan has edges to trace: {}",
+        plan_v["edges"]
+    );
     let ends = t["edge_ends"].as_array().unwrap();
-    assert_eq!(ends.last().and_then(|e| e.as_u64()).unwrap_or(0), steps);
+    assert_eq!(ends.last().and_then(|e| e.as_u64()), Some(steps));
     let execs = t["executions"].as_array().unwrap();
     assert_eq!(execs.len(), 2);
     for (k, e) in execs.iter().enumerate() {

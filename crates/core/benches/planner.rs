@@ -1,4 +1,5 @@
-//! Planner benchmarks: loop overhead per iteration, and selector cost against tree size.
+//! Planner benchmarks: loop overhead per iteration, selector cost against tree size, and the
+//! maze TDC's batched pass in pairs per second.
 //!
 //! `make bench` (or `cargo bench -p belt-core`). Figures are per machine; compare ratios.
 
@@ -95,11 +96,9 @@ fn selector_scaling(c: &mut Criterion) {
             }
             let name = sel.name();
             let mut k = 0usize;
-            g.throughput(Throughput::Elements(if name == "tdc" {
-                n as u64
-            } else {
-                1
-            }));
+            // One selection per iteration. The TDC-cutoff selector visits the nodes in cost
+            // order and stops past the cheapest eligible one, so its time is not n pairs'.
+            g.throughput(Throughput::Elements(1));
             g.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
                 b.iter(|| {
                     k = (k + 1) % goals.len();
@@ -111,5 +110,32 @@ fn selector_scaling(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, iteration_overhead, selector_scaling);
+/// The maze TDC's batched pass: every node's class probabilities towards one goal (parallel
+/// from 2,048 nodes), the pass the selector falls back on for models without an ordered one.
+fn tdc_batched(c: &mut Criterion) {
+    let world = Arc::new(World::default());
+    let mut g = c.benchmark_group("maze_tdc_batched");
+    g.sample_size(20).measurement_time(Duration::from_secs(3));
+    for n in [1_000usize, 10_000, 100_000] {
+        let mut rng = PlanRng::seed_from_u64(n as u64);
+        let mut tdc = MazeTdc::new(world.clone());
+        for s in maze_states(n, &mut rng) {
+            tdc.insert(&s.0).unwrap();
+        }
+        let goals = maze_states(64, &mut rng);
+        let mut out = vec![[0.0f32; NUM_BINS]; n];
+        let mut k = 0usize;
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| {
+                k = (k + 1) % goals.len();
+                tdc.predict(&goals[k].0, &mut out).unwrap();
+                black_box(&out);
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, iteration_overhead, selector_scaling, tdc_batched);
 criterion_main!(benches);

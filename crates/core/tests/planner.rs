@@ -1,8 +1,8 @@
 //! Integration tests of the search loop on small domains with known answers.
 
 use belt_core::maze::{
-    ExperimentConfig, GoalSampler, LampChain, MazeSim, MazeState, MazeTask, MazeTaskModel, MazeTdc,
-    PropagatorKind, World, run_experiment, run_seed,
+    ChainProgress, ExperimentConfig, GoalSampler, LampChain, MazeSim, MazeState, MazeTask,
+    MazeTaskModel, MazeTdc, PropagatorKind, World, run_experiment,
 };
 use belt_core::*;
 use proptest::prelude::*;
@@ -356,27 +356,67 @@ fn tdc_beats_l2_and_uniform_on_the_same_seeds() {
     assert!(uniform.solved + 3 <= tdc.solved, "{uniform:?} vs {tdc:?}");
 }
 
-/// Same seed, same plan, whatever the number of threads the TDC's batched call uses.
+/// The maze TDC without its ordered pass: the selector then gets every node's probabilities
+/// from the batched `predict`, which runs in parallel from 2,048 nodes.
+struct Batched(MazeTdc);
+impl TemporalDistance for Batched {
+    fn clear(&mut self) {
+        self.0.clear()
+    }
+    fn insert(&mut self, observation: &[f32]) -> Result<(), BoxError> {
+        self.0.insert(observation)
+    }
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn predict(&self, goal: &[f32], out: &mut [[f32; NUM_BINS]]) -> Result<(), BoxError> {
+        self.0.predict(goal, out)
+    }
+}
+
+/// Same seed, same plan, whatever the number of threads the TDC's batched pass runs on, and
+/// the same plan from the ordered pass (serial, stopping early) as from the batched one.
+/// BELT-task on the maze with `tdc` in the selector, planned on a pool of `threads`.
+fn plan_maze_with<T: TemporalDistance + Send + Sync + 'static>(
+    tdc: T,
+    threads: usize,
+) -> PlanResult<MazeState, MazeTask, ChainProgress> {
+    let world = Arc::new(World::default());
+    let mut data_rng = PlanRng::seed_from_u64(3);
+    let sampler = GoalSampler::from_play(&world, 40, 40, &mut data_rng);
+    let mut belt = Belt::new(
+        PlannerConfig::default(),
+        sampler,
+        MazeTaskModel::new(world),
+        TdcCutoff::new(tdc, 64.0).unwrap(),
+        LampChain::abcd(),
+    )
+    .unwrap();
+    let mut rng = PlanRng::seed_from_u64(3);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| belt.plan(MazeState::at(1.0, 1.0), &mut rng).unwrap())
+}
+
 #[test]
 fn plans_are_deterministic_across_thread_counts() {
-    let cfg = maze_config(
-        SelectorKind::Tdc { d_cutoff: 64.0 },
-        PropagatorKind::Task,
-        1,
+    let world = Arc::new(World::default());
+    let batched = |threads| plan_maze_with(Batched(MazeTdc::new(world.clone())), threads);
+    let a = batched(1);
+    assert!(
+        a.tree.nodes().len() > 2048,
+        "the parallel path must be exercised: {} nodes",
+        a.tree.nodes().len()
     );
-    let plan = |threads| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| run_seed(&cfg, 3).unwrap())
-    };
-    let (a, b, c) = (plan(1), plan(2), plan(2));
-    assert!(a.nodes > 2048, "the parallel path must be exercised");
-    for o in [&b, &c] {
-        assert_eq!(a.goals, o.goals);
-        assert_eq!(a.durations, o.durations);
-        assert_eq!(a.cost, o.cost);
+    assert!(!a.solution.tasks.is_empty(), "a path to compare");
+    let ordered = plan_maze_with(MazeTdc::new(world.clone()), 2);
+    for o in [&batched(2), &batched(2), &ordered] {
+        assert_eq!(a.solution.tasks, o.solution.tasks);
+        assert_eq!(a.solution.durations, o.solution.durations);
+        assert_eq!(a.solution.cost, o.solution.cost);
+        assert_eq!(a.tree.nodes().len(), o.tree.nodes().len());
     }
 }
 
