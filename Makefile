@@ -4,9 +4,11 @@ SEEDS ?= 50
 
 .PHONY: setup build test demo bench models eval fmt
 
-# Idempotent: installs MuJoCo 3.17.0's library from the PyPI wheel into third_party/.
+# Idempotent: installs MuJoCo 3.17.0's library from the PyPI wheel into third_party/mujoco, and
+# pyarrow (the tests' independent Parquet reader) into third_party/python.
 setup:
 	@bash scripts/setup-mujoco.sh
+	@bash scripts/setup-pyarrow.sh
 
 build: setup
 	$(CARGO) build --release --workspace

@@ -82,20 +82,26 @@ fn wrong_vector_lengths_are_rejected() {
     assert!(matches!(err, LearnError::Shape { .. }), "{err}");
 }
 
-/// pyarrow (if installed) sees the same columns and values.
+/// pyarrow, a Parquet reader that is not ours (installed by `make setup` into
+/// third_party/python), sees the same columns and values.
 #[test]
 fn python_reader_sees_the_same_table() {
-    let ok = std::process::Command::new("python3")
-        .args(["-c", "import pyarrow.parquet"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !ok {
-        eprintln!(
-            "SKIPPED python_reader_sees_the_same_table: `python3 -c 'import pyarrow'` failed"
-        );
-        return;
-    }
+    let site = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../third_party/python");
+    let python = || {
+        let mut c = std::process::Command::new("python3");
+        c.env("PYTHONPATH", &site);
+        c
+    };
+    let import = python().args(["-c", "import pyarrow.parquet"]).output();
+    assert!(
+        import.as_ref().is_ok_and(|o| o.status.success()),
+        "pyarrow does not import from {}: run `make setup` (scripts/setup-pyarrow.sh) first ({})",
+        site.display(),
+        match &import {
+            Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
+            Err(e) => format!("python3: {e}"),
+        }
+    );
     let dir = tempfile::tempdir().unwrap();
     synthetic::write_reaching_play(dir.path(), 3, 40, 10, 9).unwrap();
     let data = PlayData::load(dir.path()).unwrap();
@@ -109,7 +115,7 @@ print(repr(c[17]))
 print(repr(t.column("act.2").to_pylist()[33]))
 print(t.column("episode").to_pylist()[45], t.column("t").to_pylist()[45])
 "#;
-    let out = std::process::Command::new("python3")
+    let out = python()
         .arg("-c")
         .arg(script)
         .arg(dir.path().join(DATA_FILE))
