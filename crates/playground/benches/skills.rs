@@ -11,7 +11,7 @@ use belt_playground::play::{PlayConfig, PlayGenerator};
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
 use belt_playground::symbolic::{Block, DeskSpot, Door, Drawer, Pose, SymState};
 use belt_playground::task::Task;
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -71,21 +71,27 @@ fn play_stream(c: &mut Criterion) {
     group.sample_size(10);
     group.throughput(Throughput::Elements(STEPS));
     group.bench_function("generator_control_steps", |b| {
-        b.iter(|| {
-            let mut generator = PlayGenerator::new(PlayConfig {
-                seed: 1,
-                ..PlayConfig::default()
-            })
-            .expect("generator");
-            let mut sum = 0.0;
-            generator
-                .run(STEPS, |s| {
-                    sum += s.next.as_slice()[0];
-                    Ok(())
+        // The generator (a fresh MuJoCo scene) is built outside the timed part.
+        b.iter_batched(
+            || {
+                PlayGenerator::new(PlayConfig {
+                    seed: 1,
+                    ..PlayConfig::default()
                 })
-                .expect("play");
-            black_box(sum)
-        })
+                .expect("generator")
+            },
+            |mut generator| {
+                let mut sum = 0.0;
+                generator
+                    .run(STEPS, |s| {
+                        sum += s.next.as_slice()[0];
+                        Ok(())
+                    })
+                    .expect("play");
+                black_box(sum)
+            },
+            BatchSize::PerIteration,
+        )
     });
     group.finish();
 }

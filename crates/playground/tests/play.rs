@@ -1,8 +1,7 @@
-//! Play-data generator: determinism, coverage, statistics and throughput.
-
-use std::time::Instant;
+//! Play-data generator: determinism, coverage and statistics (its speed: the `play` benchmark).
 
 use belt_playground::play::{PlayCheckpoint, PlayConfig, PlayEvent, PlayGenerator, PlayStats};
+use belt_playground::task::Task;
 
 fn stream(config: PlayConfig, steps: u64) -> (Vec<u64>, PlayStats) {
     let mut generator = PlayGenerator::new(config).expect("generator");
@@ -142,34 +141,36 @@ fn sink_errors_stop_the_run() {
     assert_eq!(n, 10);
 }
 
-/// Throughput and per-task statistics of a longer stream (10 simulated minutes):
-/// `cargo test -p belt-playground --release --test play -- --ignored --nocapture`.
+/// Ten simulated minutes of default play (seed 1): no episode turns unstable, every one of the
+/// 18 tasks is attempted, and the skills succeed on most attempts (play's noise and
+/// interruptions make some fail; 115 of 123 on this seed). Speed: `cargo bench -p
+/// belt-playground -- play/`.
 #[test]
-#[ignore = "slow: 18,000 steps"]
-fn play_throughput_and_stats() {
-    let steps = 18_000;
+fn ten_minutes_of_play_attempt_every_task() {
     let mut generator = PlayGenerator::new(PlayConfig {
         seed: 1,
         ..PlayConfig::default()
     })
     .expect("generator");
-    let t0 = Instant::now();
-    let stats = generator.run(steps, |_| Ok(())).expect("run");
-    let secs = t0.elapsed().as_secs_f64();
-    println!(
-        "{} steps ({:.1} min of play) in {secs:.2} s: {:.0} steps/s; 108,000 steps would take {:.0} s",
-        stats.steps,
-        stats.minutes(),
-        stats.steps as f64 / secs,
-        108_000.0 * secs / stats.steps as f64
-    );
-    println!(
-        "episodes {} unstable {} reaches {} pauses {}",
-        stats.episodes, stats.unstable, stats.reaches, stats.pauses
-    );
+    let stats = generator.run(18_000, |_| Ok(())).expect("run");
     for (task, c) in &stats.per_task {
         println!("{:<18} {:>4}/{:<4}", task.name(), c.succeeded, c.attempted);
     }
+    assert_eq!((stats.steps, stats.unstable), (18_000, 0));
+    let attempted: Vec<_> = stats
+        .per_task
+        .iter()
+        .filter(|(_, c)| c.attempted > 0)
+        .collect();
+    assert_eq!(attempted.len(), Task::ALL.len(), "{:?}", stats.per_task);
+    let (ok, all) = stats
+        .per_task
+        .values()
+        .fold((0, 0), |(k, n), c| (k + c.succeeded, n + c.attempted));
+    assert!(
+        ok as f64 >= 0.85 * all as f64,
+        "{ok} of {all} attempts succeeded"
+    );
 }
 
 /// Binary gripper commands (the default): free reaching and pauses command the gripper fully

@@ -45,18 +45,25 @@ fn skills_are_deterministic_per_seed() {
     assert_eq!(a, b);
 }
 
-/// The measurement behind the success rates reported for the skills (50 trials per task):
-/// `cargo test -p belt-playground --release --test skills -- --ignored --nocapture`.
+/// The skills at the README's scale, on other seeds than `belt skills check --seed 1` (50
+/// trials per task, every one judged by its task's detector; 40 Chain-4 chains judged by the
+/// chain detector; about 20 s).
 #[test]
-#[ignore = "slow: 50 trials per task"]
 fn skills_success_rates() {
     let report = skills_check(50, 7).expect("check");
     println!("{report}");
+    assert_eq!(report.per_task.len(), Task::ALL.len(), "{report}");
+    for task in Task::ALL {
+        assert_eq!(report.per_task[&task].0, 50, "{}: {report}", task.name());
+        assert!(report.rate(task) >= 0.96, "{}: {report}", task.name());
+    }
     let chains = chains_check(40, 4, 11).expect("chains");
     println!(
         "chain-4: {}/{} ({:?})",
         chains.successes, chains.trials, chains.failures
     );
+    assert_eq!(chains.trials, 40);
+    assert!(chains.successes >= 38, "{:?}", chains.failures);
 }
 
 /// A button press is transient: the light comes on while the button is held and goes out when
