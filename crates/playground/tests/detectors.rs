@@ -3,30 +3,39 @@
 mod common;
 
 use belt_core::{SuccessDetector, check_trajectory};
-use belt_playground::Playground;
 use belt_playground::detect::{ChainDetector, detect, fired};
 use belt_playground::layout::{OBS_DIM, Observation, idx};
 use belt_playground::skills::{DEFAULT_MAX_STEPS, run_skill, start_pose_for};
 use belt_playground::symbolic::{self, SymState};
 use belt_playground::task::Task;
+use belt_playground::{Action, Playground};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn is_block_task(t: Task) -> bool {
-    !matches!(
-        t,
-        Task::OpenDrawer
-            | Task::CloseDrawer
-            | Task::OpenSliding
-            | Task::CloseSliding
-            | Task::PushRed
-            | Task::PushGreen
-            | Task::PushBlue
-    )
+/// The other tasks a task's skill may complete on the way, measured over 40 scripted runs per
+/// task (seed 9): sweeping the block into the drawer pushes it off the desk (knock_object) and
+/// often sideways (sweep_left / sweep_right); putting it in the shelf grasps it flat first.
+/// Every other pair is exclusive: e.g. a left rotation never fires the right one or a grasp.
+fn may_also_fire(task: Task, other: Task) -> bool {
+    match task {
+        Task::OpenDrawer | Task::CloseDrawer => {
+            matches!(other, Task::OpenDrawer | Task::CloseDrawer)
+        }
+        Task::OpenSliding | Task::CloseSliding => {
+            matches!(other, Task::OpenSliding | Task::CloseSliding)
+        }
+        Task::SweepObject => matches!(
+            other,
+            Task::KnockObject | Task::SweepLeft | Task::SweepRight
+        ),
+        Task::PutInShelf => other == Task::GraspFlat,
+        _ => false,
+    }
 }
 
-/// Runs each task's skill from two admitting starts: its own detector fires, and no detector
-/// of an object the skill does not touch does.
+/// Runs each task's skill from four admitting starts: its own detector fires, no other
+/// detector does beyond [`may_also_fire`], and holding still afterwards for a second, from
+/// wherever the skill left the scene, fires nothing.
 #[test]
 fn scripted_runs_fire_the_intended_detector_only() {
     let mut env = Playground::new().expect("env");
@@ -36,7 +45,7 @@ fn scripted_runs_fire_the_intended_detector_only() {
             .into_iter()
             .filter(|s| s.admits(task))
             .collect();
-        for _ in 0..2 {
+        for _ in 0..4 {
             let s = starts[rng.random_range(0..starts.len())];
             let start = env
                 .reset_to_pose(&start_pose_for(&s, &mut rng))
@@ -44,19 +53,22 @@ fn scripted_runs_fire_the_intended_detector_only() {
             let out = run_skill(&mut env, task, &mut rng, DEFAULT_MAX_STEPS).expect("skill");
             let f = fired(start.as_slice(), &out.states);
             assert!(f.contains(&task), "{task} from {s}: fired {f:?}");
-            for other in f {
-                let same_object = match task {
-                    Task::OpenDrawer | Task::CloseDrawer => {
-                        matches!(other, Task::OpenDrawer | Task::CloseDrawer)
-                    }
-                    Task::OpenSliding | Task::CloseSliding => {
-                        matches!(other, Task::OpenSliding | Task::CloseSliding)
-                    }
-                    Task::PushRed | Task::PushGreen | Task::PushBlue => other == task,
-                    _ => is_block_task(other),
-                };
-                assert!(same_object, "{task} from {s} also fired {other}");
+            for other in f.into_iter().filter(|&o| o != task) {
+                assert!(
+                    may_also_fire(task, other),
+                    "{task} from {s} also fired {other}"
+                );
             }
+            let end = *out.states.last().expect("the skill moved");
+            let grip = out.actions.last().expect("an action").gripper;
+            let held: Vec<Observation> = (0..30)
+                .map(|_| env.step(&Action::hold(grip)).expect("step"))
+                .collect();
+            let f = fired(end.as_slice(), &held);
+            assert!(
+                f.is_empty(),
+                "holding still after {task} from {s} fired {f:?}"
+            );
         }
     }
 }
