@@ -1,4 +1,5 @@
-//! Policy step cost on the plain-f32 path (batch 1 and batched) against candle's forward.
+//! Policy step cost on the plain-f32 path (batch 1 and batched), and candle's batch-1 forward
+//! through an MLP of the same sizes (`candle/`), which that path replaces at inference.
 //!
 //! Network: the default sizes (hidden 256 × 2 layers, latent 16, 5 mixtures) on the
 //! playground's dimensions (23 state entries, 5 actions); weights come from a 1-step training
@@ -125,5 +126,42 @@ fn bench_actor(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench, bench_actor);
+/// candle's own batch-1 forward through an MLP of the GCBC decoder's sizes (input, `layers`
+/// hidden layers of `hidden` with ReLU, the mixture logits), the path the plain-f32
+/// `act_into` replaces at inference. Only the matrix products and activations are timed:
+/// no sampling, so it is a lower bound on a candle policy step.
+fn bench_candle(c: &mut Criterion) {
+    use candle_core::{DType, Device, Module, Tensor};
+    let tmp = tempfile::tempdir().unwrap();
+    let policy = trained(Arch::Gcbc, tmp.path());
+    let dims = &policy.config().dims;
+    let dev = Device::Cpu;
+    let vars = candle_nn::VarMap::new();
+    let vb = candle_nn::VarBuilder::from_varmap(&vars, DType::F32, &dev);
+    let mut sizes = vec![dims.decoder_input()];
+    sizes.extend(std::iter::repeat_n(dims.hidden, dims.layers));
+    sizes.push(dims.logit_dim());
+    let layers: Vec<candle_nn::Linear> = sizes
+        .windows(2)
+        .enumerate()
+        .map(|(i, w)| candle_nn::linear(w[0], w[1], vb.pp(format!("l{i}"))).unwrap())
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let input: Vec<f32> = (0..sizes[0]).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let name = format!("candle/mlp forward batch1 ({sizes:?})");
+    c.bench_function(&name, |b| {
+        b.iter(|| {
+            let mut h = Tensor::from_slice(black_box(&input), (1, sizes[0]), &dev).unwrap();
+            for (i, l) in layers.iter().enumerate() {
+                h = l.forward(&h).unwrap();
+                if i + 1 < layers.len() {
+                    h = h.relu().unwrap();
+                }
+            }
+            black_box(h.to_vec2::<f32>().unwrap())
+        })
+    });
+}
+
+criterion_group!(benches, bench, bench_actor, bench_candle);
 criterion_main!(benches);
