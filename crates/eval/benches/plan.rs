@@ -1,7 +1,7 @@
 //! BELT on the playground with the committed models (`models/`): one plan of the paper's
-//! example chain with 2,500 samples and the task model (DESIGN §7: ≤ 0.5 s), the same with the
+//! example chain with 2,500 samples and the task model (the project's target: ≤ 0.5 s), the same with the
 //! action model, and a 250-sample simulator plan (MuJoCo + policy per step; a 2,500-sample plan
-//! costs about ten times that); and the task-model plan with the options that are not in the
+//! is not benched: ten times this one's time is an estimate, not a measurement); and the task-model plan with the options that are not in the
 //! paper (progress-first selection, 100 aim draws, composed tasks).
 
 use std::path::PathBuf;

@@ -1,4 +1,4 @@
-//! The paper's baselines, with the same policy as BELT (paper §4 "Baselines", DESIGN §6):
+//! The paper's baselines, with the same policy as BELT (paper §4 "Baselines"):
 //!
 //! - [`chain_lmp`]: the Chain-LMP oracle, given the chain's four subtask goals in order (taken
 //!   from a scripted execution of the chain that the chain detector accepts).

@@ -1,4 +1,4 @@
-//! The Chain-4 evaluation (paper Table 1, Table 2 and the bias figure; DESIGN §6).
+//! The Chain-4 evaluation (paper Table 1, Table 2 and the bias figure).
 //!
 //! Every (method, chain) pair gives one [`EvalRecord`], appended to a JSONL file and flushed
 //! as soon as it is done, so a killed run loses at most the pairs in flight: [`run_eval`] reads

@@ -1,4 +1,4 @@
-//! `belt-eval`: what needs both the environment and the networks (DESIGN §2).
+//! `belt-eval`: what needs both the environment and the networks (the layers: docs/architecture.md).
 //!
 //! - [`baselines`]: CEM in task space, single-goal LMP and the Chain-LMP oracle.
 //! - [`corrective`]: corrective play, the scripted skills taking over from the policy's own

@@ -1,5 +1,5 @@
 //! BELT on the playground: the planner core's traits realised with the MuJoCo scene, the
-//! learned policy and the learned models (paper Algorithm 1, DESIGN §6).
+//! learned policy and the learned models (paper Algorithm 1).
 //!
 //! - [`PgState`]: a tree node's state — the observation (f64 for the detectors, f32 for the
 //!   networks) and, where the node came from the simulator, its saved [`SimState`] so an edge

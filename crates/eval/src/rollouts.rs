@@ -1,5 +1,5 @@
 //! D_π: rollouts of the trained policy in the simulator, for the TDC, the task model and
-//! BELT's goal samples (DESIGN §5).
+//! BELT's goal samples.
 //!
 //! Each rollout: a play row `r` drawn uniformly (among rows with at least
 //! [`RolloutConfig::dt_min`] steps left in their episode), goal = play row `r + Δt` with

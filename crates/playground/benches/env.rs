@@ -1,7 +1,7 @@
 //! Playground throughput: control steps per second during a moving-gripper motion (one core),
 //! and the cost of saving and restoring the full simulator state.
 //!
-//! Targets (DESIGN.md §7): >= 3,000 control steps/s/core; save + restore <= 1 us.
+//! The project's targets: >= 3,000 control steps/s/core; save + restore <= 1 us.
 //! Run: `cargo bench -p belt-playground --bench env`.
 
 use std::hint::black_box;
