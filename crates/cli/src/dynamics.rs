@@ -43,19 +43,20 @@ pub fn train(which: Which<'_>, common: &TrainCommon) -> Result<()> {
                 .with_context(|| format!("training an action model into {}", out.display()))?
         }
     };
-    common.report(&report, || summary(&report))
+    common.report(&report, || summary(&report, cfg.steps))
 }
 
-fn summary(r: &DynamicsTrainReport) -> String {
+fn summary(r: &DynamicsTrainReport, asked: usize) -> String {
+    use crate::learn::{metric, trained};
     format!(
-        "trained {} steps in {:.0} s on {} pairs ({} held out): train loss {:?}, validation loss {:?}, validation RMSE {:?}; model in {}",
-        r.steps,
+        "{} in {:.0} s on {} pairs ({} held out): train loss {}, validation loss {}, validation RMSE {}; model in {}",
+        trained(r.steps, r.resumed_from, asked),
         r.wall_s,
         r.train_pairs,
         r.val_pairs,
-        r.final_train_loss,
-        r.final_val_loss,
-        r.final_val_rmse,
+        metric(r.final_train_loss),
+        metric(r.final_val_loss),
+        metric(r.final_val_rmse),
         r.model_dir.display()
     )
 }

@@ -193,6 +193,28 @@ impl TrainCommon {
     }
 }
 
+/// What a training run did, for its summary line: `steps` reached, from `resumed_from` (a
+/// checkpoint, or a fresh start), with `asked` steps in the configuration.
+pub(crate) fn trained(steps: usize, resumed_from: Option<usize>, asked: usize) -> String {
+    match resumed_from {
+        None => format!("trained {steps} steps"),
+        Some(r) if r >= asked => format!(
+            "nothing to train: the run was already at step {r}{}",
+            if r > asked {
+                format!(" (past the {asked} asked; left as it is)")
+            } else {
+                String::new()
+            }
+        ),
+        Some(r) => format!("trained steps {r} to {steps}"),
+    }
+}
+
+/// A metric of a training summary: four decimals, or "none" (no validation split).
+pub(crate) fn metric(v: Option<f32>) -> String {
+    v.map_or_else(|| "none".into(), |v| format!("{v:.4}"))
+}
+
 #[derive(Debug, Subcommand)]
 enum TrainWhat {
     /// Train the temporal distance classifier on play and/or rollout folders.
@@ -279,11 +301,11 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                 .with_context(|| format!("training a TDC into {}", out.display()))?;
             common.report(&report, || {
                 format!(
-                    "trained {} steps in {:.0} s: validation loss {:?}, accuracy {:?}; TDC in {}",
-                    report.steps,
+                    "{} in {:.0} s: validation loss {}, accuracy {}; TDC in {}",
+                    trained(report.steps, report.resumed_from, cfg.steps),
                     report.wall_s,
-                    report.final_val_loss,
-                    report.final_val_accuracy,
+                    metric(report.final_val_loss),
+                    metric(report.final_val_accuracy),
                     report.tdc_dir.display()
                 )
             })
@@ -306,12 +328,12 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                 })?;
             common.report(&report, || {
                 format!(
-                    "trained {} steps in {:.0} s (all runs {:.0} s): train loss {:?}, validation loss {:?}; policy in {}",
-                    report.steps,
+                    "{} in {:.0} s (all runs {:.0} s): train loss {}, validation loss {}; policy in {}",
+                    trained(report.steps, report.resumed_from, cfg.steps),
                     report.wall_s,
                     report.total_wall_s,
-                    report.final_train_loss,
-                    report.final_val_loss,
+                    metric(report.final_train_loss),
+                    metric(report.final_val_loss),
                     report.policy_dir.display()
                 )
             })

@@ -185,6 +185,9 @@ impl DynamicsConfig {
 
     fn validate(&self, kind: DynamicsKind) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("{}: {m}", kind.noun())));
+        if self.steps == 0 {
+            return bad("steps must be at least 1 (0 trains nothing)".into());
+        }
         if self.batch == 0 || self.hidden == 0 || self.layers == 0 || self.components == 0 {
             return bad("batch, hidden, layers and components must be positive".into());
         }

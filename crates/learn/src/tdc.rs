@@ -155,6 +155,9 @@ impl TdcConfig {
 
     fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));
+        if self.steps == 0 {
+            return bad("TDC steps must be at least 1 (0 trains nothing)".into());
+        }
         if self.batch == 0 {
             return bad("TDC batch must be positive".into());
         }

@@ -249,6 +249,9 @@ impl TrainConfig {
 
     fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));
+        if self.steps == 0 {
+            return bad("steps must be at least 1 (0 trains nothing)".into());
+        }
         if self.batch == 0 || self.steps_per_window == 0 {
             return bad("batch and steps_per_window must be positive".into());
         }
