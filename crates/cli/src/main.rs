@@ -4,7 +4,7 @@
 //! line printed one JSON object, errors print as a readable chain and exit non-zero.
 
 use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 mod chains;
 mod dynamics;
@@ -100,6 +100,20 @@ pub(crate) fn frames_folder(dir: &std::path::Path, prefix: &str) -> Result<()> {
     Ok(())
 }
 
+/// Every argument of every command takes a negative number as its value, so that `--steps -3`
+/// reaches the value's own check, which names what is accepted, rather than clap's
+/// "unexpected argument '-3' found".
+fn negative_numbers(cmd: clap::Command) -> clap::Command {
+    let names: Vec<String> = cmd
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .collect();
+    names.into_iter().fold(
+        cmd.mut_args(|a| a.allow_negative_numbers(true)),
+        |cmd, name| cmd.mut_subcommand(name, negative_numbers),
+    )
+}
+
 fn main() {
     // Output piped into a reader that stops early (`belt chains --list | head`) ends the
     // process quietly, as other command-line tools do, instead of a panic in `println!`.
@@ -115,7 +129,8 @@ fn main() {
         )
         .with_writer(std::io::stderr)
         .init();
-    let cli = Cli::parse();
+    let matches = negative_numbers(Cli::command()).get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     if let Err(e) = run(cli) {
         eprintln!("error: {e}");
         // A message that already quotes its cause (an I/O error's text) is not followed by it

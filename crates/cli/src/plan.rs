@@ -132,6 +132,23 @@ impl ModelArgs {
                     if have == 0 { "a GCBC" } else { "a Play-LMP" }
                 );
             }
+            // Its edges are that policy's rollouts: with another policy they predict what the
+            // policy executing the plan does not do.
+            let have = &policy.config().weights_hash;
+            if let Some(want) = tm
+                .config()
+                .policy_weights_hash
+                .as_deref()
+                .filter(|w| w != have)
+            {
+                bail!(
+                    "the task model in {} models the policy with weights hash {want} (its D_π), \
+                     and the policy in {} has {have}; give a task model trained on this \
+                     policy's rollouts with --task-model, or its own policy with --policy",
+                    self.task_model.display(),
+                    policy_dir.display()
+                );
+            }
         }
         Ok(Models {
             policy: Arc::new(policy),
@@ -153,7 +170,7 @@ pub struct PlannerArgs {
     durations: Vec<u32>,
     /// TDC cutoff (control steps) of the `tdc` selector, and of eval methods without a
     /// selector suffix [default: 64, the paper's].
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     d_cutoff: Option<f64>,
 }
 

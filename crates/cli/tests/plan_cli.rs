@@ -219,7 +219,16 @@ fn bad_planning_input_is_a_clear_error() {
     let r = r.to_str().unwrap();
     let none = tmp.path().join("none");
     let none = none.to_str().unwrap();
-    let cases: [(&[&str], &str); 13] = [
+    // A task model of another GCBC's rollouts (its record of that policy changed on a copy).
+    let other_tm = tmp.path().join("other-task-model");
+    copy_folder(&common::root().join("models/task-model"), &other_tm);
+    let cfg_path = other_tm.join("task_model.json");
+    let mut cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
+    cfg["policy_weights_hash"] = "0123456789abcdef".into();
+    std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
+    let other_tm = other_tm.to_str().unwrap();
+    let cases: [(&[&str], &str); 15] = [
         (
             &["plan", "--chain", "open_drawer", "--d-cutoff", "-1"],
             "--d-cutoff -1 is invalid; give a positive finite number",
@@ -276,6 +285,31 @@ fn bad_planning_input_is_a_clear_error() {
                 "models/policy",
             ],
             "0-entry latent plans, and the policy in models/policy has 16",
+        ),
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--model",
+                "task",
+                "--task-model",
+                other_tm,
+            ],
+            "models the policy with weights hash 0123456789abcdef (its D_π), and the policy \
+             in models/policy-gcbc has",
+        ),
+        (
+            &[
+                "eval",
+                "--methods",
+                "cem-task",
+                "--task-model",
+                other_tm,
+                "--out",
+                r,
+            ],
+            "models the policy with weights hash 0123456789abcdef",
         ),
         (
             &[

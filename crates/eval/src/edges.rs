@@ -187,4 +187,15 @@ impl LearnedEdges for LearnedModels {
             }),
         }
     }
+
+    fn weights_hash(&self, kind: ModelKind) -> Option<String> {
+        match kind {
+            ModelKind::Task => self.task.as_ref().map(|m| m.config().weights_hash.clone()),
+            ModelKind::Action => self
+                .action
+                .as_ref()
+                .map(|m| m.config().weights_hash.clone()),
+            ModelKind::Sim => None,
+        }
+    }
 }

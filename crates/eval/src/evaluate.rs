@@ -518,9 +518,22 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
 
 /// The settings a record is made with, beyond its method and chain: a rerun into the same
 /// results file must match them, or its records would mix runs (a smoke test's 50 samples
-/// with the real run's 2,500). The policy is checked by its own field.
+/// with the real run's 2,500, another task model). The policy is checked by its own field.
+/// A model a run did not load (`null`: chain-lmp needs no TDC) and a field older records
+/// lack are not compared ([`settings_differ`]).
 pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
+    let learned = |kind| models.learned.as_ref().and_then(|l| l.weights_hash(kind));
+    let goal_bits: Vec<u8> = models
+        .goals
+        .goals
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
     serde_json::json!({
+        "task_model": learned(ModelKind::Task),
+        "action_model": learned(ModelKind::Action),
+        "goals_hash": format!("{:016x}", belt_learn::data::fnv1a64(&goal_bits)),
         "seed": cfg.seed,
         "replays": cfg.replays,
         "cem_iterations": cfg.cem_iterations,
@@ -678,16 +691,34 @@ fn check_resumable(
     for r in records {
         match &r.settings {
             None => unchecked += 1,
-            Some(have) if *have != want => {
-                return Err(refuse(format!(
-                    "its results were made with other settings ({})",
-                    crate::resume::differing_fields(have, &want)
-                )));
+            Some(have) => {
+                if let Some(which) = settings_differ(have, &want) {
+                    return Err(refuse(format!(
+                        "its results were made with other settings ({which})"
+                    )));
+                }
             }
-            Some(_) => {}
         }
     }
     Ok(unchecked)
+}
+
+/// How the settings a record was made with (`have`) differ from this run's (`want`), both
+/// from [`run_settings`], or `None` when they agree on every field both carry: a field older
+/// records lack, and a model one of the two runs did not load (`null`), are not compared.
+fn settings_differ(have: &serde_json::Value, want: &serde_json::Value) -> Option<String> {
+    let (Some(h), Some(w)) = (have.as_object(), want.as_object()) else {
+        return (have != want).then(|| crate::resume::differing_fields(have, want));
+    };
+    let mut have = h.clone();
+    let mut want = w.clone();
+    have.retain(|k, v| !v.is_null() && w.get(k).is_some_and(|x| !x.is_null()));
+    want.retain(|k, _| have.contains_key(k));
+    let (have, want) = (
+        serde_json::Value::Object(have),
+        serde_json::Value::Object(want),
+    );
+    (have != want).then(|| crate::resume::differing_fields(&have, &want))
 }
 
 /// `<results>.lock`, holding the writer's process id while [`run_eval`] appends: two runs
@@ -873,4 +904,36 @@ pub fn run_eval(
         seconds: t_run.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::settings_differ;
+    use serde_json::json;
+
+    #[test]
+    fn settings_compare_the_fields_both_runs_carry() {
+        let now = json!({"seed": 1, "tdc": "aa", "task_model": "bb", "goals_hash": "cc"});
+        assert_eq!(settings_differ(&now, &now), None);
+        // A run that loaded no TDC (chain-lmp alone), and a record written before the task
+        // model and goals were recorded, agree with it.
+        let no_tdc = json!({"seed": 1, "tdc": null, "task_model": "bb", "goals_hash": "cc"});
+        assert_eq!(settings_differ(&no_tdc, &now), None);
+        assert_eq!(settings_differ(&now, &no_tdc), None);
+        let older = json!({"seed": 1, "tdc": "aa"});
+        assert_eq!(settings_differ(&older, &now), None);
+        // Another task model, goal bank or seed does not.
+        let other = json!({"seed": 1, "tdc": "aa", "task_model": "dd", "goals_hash": "cc"});
+        let why = settings_differ(&other, &now).expect("another task model");
+        assert!(
+            why.contains("task_model: \"dd\" there, \"bb\" now"),
+            "{why}"
+        );
+        let other = json!({"seed": 2, "tdc": "aa", "goals_hash": "ee"});
+        let why = settings_differ(&other, &now).expect("another seed and bank");
+        assert!(
+            why.contains("seed: 2 there, 1 now") && why.contains("goals_hash"),
+            "{why}"
+        );
+    }
 }

@@ -606,6 +606,14 @@ pub trait LearnedEdges: Send + Sync {
         kind: ModelKind,
         policy: Arc<Policy>,
     ) -> Result<Box<dyn Propagator<PgState, PgTask>>>;
+
+    /// The weights hash of the loaded `kind` model, which `belt eval` records with each result
+    /// so that a rerun with other weights into the same file is refused; `None` (the default)
+    /// where no such model was loaded or it has no hash.
+    fn weights_hash(&self, kind: ModelKind) -> Option<String> {
+        let _ = kind;
+        None
+    }
 }
 
 /// Settings of one BELT plan.
