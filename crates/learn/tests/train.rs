@@ -610,3 +610,34 @@ fn sampling_is_configured_in_the_folder_and_a_zero_noise_scale_plays_component_m
     // A refused setting leaves the folder as it was.
     assert_eq!(Policy::load(&dir).unwrap().sampling().noise_scale, 0.0);
 }
+
+/// A configuration of zero steps (a config file's `steps = 0`) trains nothing: every trainer
+/// refuses it, naming the field, instead of writing an untrained model.
+#[test]
+fn zero_steps_are_refused_by_every_trainer() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy_data(&tmp.path().join("data"));
+    let e = train_on_data(&tiny(Arch::Gcbc, 0), &data, &tmp.path().join("p"), go()).unwrap_err();
+    assert!(e.to_string().contains("steps must be at least 1"), "{e}");
+    let cfg = belt_learn::TdcConfig {
+        steps: 0,
+        ..Default::default()
+    };
+    let dirs = [tmp.path().join("data")];
+    let dirs: Vec<&Path> = dirs.iter().map(|d| d.as_path()).collect();
+    let e = belt_learn::train_tdc(&cfg, &dirs, &tmp.path().join("t"), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("TDC steps must be at least 1"),
+        "{e}"
+    );
+    let cfg = belt_learn::DynamicsConfig {
+        steps: 0,
+        ..Default::default()
+    };
+    let e = belt_learn::train_action_model(&cfg, &dirs, &tmp.path().join("a"), go()).unwrap_err();
+    assert!(e.to_string().contains("steps must be at least 1"), "{e}");
+    assert!(!tmp.path().join("p").join("policy").exists());
+}
