@@ -27,7 +27,7 @@ enum Command {
     Chains(chains::ChainsArgs),
     /// Record play data with the scripted skills (Parquet + JSON sidecar).
     Play(learn::PlayArgs),
-    /// Train a network (the goal-conditioned policy).
+    /// Train a network: the goal-conditioned policy, the TDC, the task model or the action model.
     Train(learn::TrainArgs),
     /// Evaluate a trained policy.
     Policy(learn::PolicyArgs),
