@@ -175,9 +175,13 @@ pub struct PlannerArgs {
 }
 
 impl PlannerArgs {
-    /// `--d-cutoff`, or the paper's 64; a value that is not a positive finite number of
-    /// control steps is refused here, before any model is loaded.
-    fn d_cutoff(&self) -> Result<f64> {
+    /// Checks the flags before any model is loaded (`--samples 0`; a `--d-cutoff` that is not
+    /// a positive finite number of control steps) and returns the cutoff: `--d-cutoff`, or the
+    /// paper's 64.
+    fn checked_d_cutoff(&self) -> Result<f64> {
+        if self.samples == 0 {
+            bail!("--samples 0 plans nothing; give at least 1 (the paper's: 2500)");
+        }
         let d = self.d_cutoff.unwrap_or(64.0);
         if !(d.is_finite() && d > 0.0) {
             bail!(
@@ -322,7 +326,7 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
 /// Run `belt plan`.
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
-    let selector = SelectorKind::parse(&args.selector, args.planner.d_cutoff()?)?;
+    let selector = SelectorKind::parse(&args.selector, args.planner.checked_d_cutoff()?)?;
     if !matches!(selector, SelectorKind::Tdc { .. }) {
         // Flags of the TDC selector's that this run does not use: say so, not nothing.
         if args.planner.d_cutoff.is_some() {
@@ -700,7 +704,7 @@ pub struct EvalArgs {
 
 /// Run `belt eval`.
 pub fn eval(args: &EvalArgs) -> Result<()> {
-    let d_cutoff = args.planner.d_cutoff()?;
+    let d_cutoff = args.planner.checked_d_cutoff()?;
     let methods = args
         .methods
         .split(',')

@@ -228,10 +228,14 @@ fn bad_planning_input_is_a_clear_error() {
     cfg["policy_weights_hash"] = "0123456789abcdef".into();
     std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
     let other_tm = other_tm.to_str().unwrap();
-    let cases: [(&[&str], &str); 15] = [
+    let cases: [(&[&str], &str); 16] = [
         (
             &["plan", "--chain", "open_drawer", "--d-cutoff", "-1"],
             "--d-cutoff -1 is invalid; give a positive finite number",
+        ),
+        (
+            &["plan", "--chain", "open_drawer", "--samples", "0"],
+            "--samples 0 plans nothing; give at least 1",
         ),
         (
             &["plan", "--chain", "open_drawer", "--model", "quantum"],

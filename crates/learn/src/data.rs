@@ -379,7 +379,7 @@ impl PlayData {
                 dir,
                 SIDECAR_FILE,
                 "play-data",
-                "`belt play`, `belt corrections` or `belt rollouts` (PlayWriter::finish)",
+                "`belt play`, `belt corrections` or `belt rollouts`, which write it when they finish",
             ));
         }
         let text = std::fs::read_to_string(&side_path).map_err(io_err(&side_path))?;
