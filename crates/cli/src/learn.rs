@@ -799,7 +799,8 @@ pub fn tdc(args: &TdcArgs) -> Result<()> {
             "{}",
             serde_json::json!({
                 "accuracy": r.accuracy, "within_one_bin": r.within_one, "pairs": r.pairs,
-                "held_out": r.held_out, "nll": r.nll, "confusion": r.confusion,
+                "held_out": r.held_out, "unseen_folders": r.unseen_folders, "nll": r.nll,
+                "confusion": r.confusion,
             })
         );
     } else {
@@ -809,7 +810,13 @@ pub fn tdc(args: &TdcArgs) -> Result<()> {
             r.within_one,
             r.nll,
             r.pairs,
-            if r.held_out { "held-out" } else { "training" }
+            match (r.held_out, r.unseen_folders) {
+                (false, _) => "training",
+                (true, 0) => "held-out",
+                // Fresh data: a play folder and its rollouts.
+                (true, n) if n == if data.is_empty() { 2 } else { data.len() } => "unseen",
+                (true, _) => "held-out and unseen",
+            }
         );
         for (k, row) in r.confusion.iter().enumerate() {
             println!("  label {k}: {row:?}");

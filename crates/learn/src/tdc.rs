@@ -1271,8 +1271,12 @@ impl TemporalDistance for Tdc {
 pub struct TdcCheckReport {
     /// Pairs evaluated.
     pub pairs: usize,
-    /// True if the pairs come from the validation episodes of the TDC's training split; false
-    /// if there were none and all episodes were used.
+    /// Data folders the TDC was not trained on (by their hashes): every episode of them is
+    /// used. A folder it was trained on gives its validation episodes.
+    pub unseen_folders: usize,
+    /// True if every pair comes from episodes the TDC did not train on (validation episodes of
+    /// its training folders, or unseen folders); false when a training folder has no
+    /// validation episodes and its training episodes were used.
     pub held_out: bool,
     /// Fraction of pairs whose most likely class is the label.
     pub accuracy: f64,
@@ -1286,9 +1290,9 @@ pub struct TdcCheckReport {
     pub per_class_accuracy: Vec<Option<f64>>,
 }
 
-/// Evaluates the TDC in `tdc_dir` on `pairs` pairs drawn (as in training) from the held-out
-/// episodes of `data_dirs`, using the split recorded in the TDC's config (same folders, same
-/// order as in training, for the split to be the held-out one).
+/// Evaluates the TDC in `tdc_dir` on `pairs` pairs drawn (as in training) from `data_dirs`: the
+/// held-out episodes of the folders it was trained on (known by their hashes, in any order),
+/// by the split recorded in its config, and every episode of the folders it was not.
 pub fn tdc_check(
     tdc_dir: &Path,
     data_dirs: &[&Path],
@@ -1305,9 +1309,30 @@ pub fn tdc_check(
         });
     }
     let cfg = &tdc.config.train;
-    let (train, val) = split_all(&data, cfg.val_fraction, cfg.seed);
-    let held_out = !val.is_empty();
-    let sampler = PairSampler::new(if held_out { val } else { train }, cfg)?;
+    // A folder among the TDC's training data (known by its hash) gives its validation
+    // episodes, split as in training; a folder it was not trained on gives every episode.
+    let recorded: Vec<&str> = tdc.config.data_hash.split('+').collect();
+    let (mut episodes, mut held_out, mut unseen_folders) = (Vec::new(), true, 0);
+    for (d, pd) in data.iter().enumerate() {
+        let picked = match recorded.iter().position(|h| *h == pd.sidecar.data_hash) {
+            Some(i) => {
+                let (t, v) =
+                    split_episodes(pd.episodes.len(), cfg.val_fraction, cfg.seed ^ i as u64);
+                if v.is_empty() {
+                    held_out = false;
+                    t
+                } else {
+                    v
+                }
+            }
+            None => {
+                unseen_folders += 1;
+                (0..pd.episodes.len()).collect()
+            }
+        };
+        episodes.extend(picked.into_iter().map(|e| (d, pd.episodes[e].clone())));
+    }
+    let sampler = PairSampler::new(episodes, cfg)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ CHECK_SALT);
     let mut confusion = vec![vec![0u64; NUM_BINS]; NUM_BINS];
     let (mut hits, mut near, mut nll) = (0usize, 0usize, 0f64);
@@ -1331,6 +1356,7 @@ pub fn tdc_check(
         .collect();
     Ok(TdcCheckReport {
         pairs,
+        unseen_folders,
         held_out,
         accuracy: hits as f64 / n,
         within_one: near as f64 / n,

@@ -40,6 +40,15 @@ fn learns_better_than_chance_on_toy_play() {
     assert_eq!(csv.lines().count(), 1 + 6);
     let check = tdc_check(&rep.tdc_dir, &[d.as_path()], 2_000, 1).unwrap();
     assert!(check.held_out);
+    assert_eq!(check.unseen_folders, 0);
+    // A folder it was not trained on is known by its hash, whatever its place in the list:
+    // every episode of it is used, and the training folder still gives its held-out ones.
+    let other = tmp.path().join("other");
+    synthetic::write_reaching_play(&other, 10, 300, 40, 6).unwrap();
+    let mixed = tdc_check(&rep.tdc_dir, &[other.as_path(), d.as_path()], 2_000, 1).unwrap();
+    assert_eq!((mixed.unseen_folders, mixed.held_out), (1, true));
+    let unseen = tdc_check(&rep.tdc_dir, &[other.as_path()], 2_000, 1).unwrap();
+    assert_eq!((unseen.unseen_folders, unseen.held_out), (1, true));
     assert_eq!(check.confusion.len(), NUM_BINS);
     assert_eq!(
         check.confusion.iter().flatten().sum::<u64>(),
