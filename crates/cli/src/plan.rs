@@ -9,7 +9,7 @@ use belt_core::{PlannerConfig, SelectorKind};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
 use belt_eval::layout::{layout_info, load_policy};
 use belt_eval::planning::{
-    ChainProblem, GoalBank, ModelKind, Models, PlanOutput, PlanSettings, Replanner,
+    ChainProblem, GoalBank, ModelHashes, ModelKind, Models, PlanOutput, PlanSettings, Replanner,
     execute_replanning, execute_traced, plan_chain,
 };
 use belt_eval::report::{Report, report};
@@ -574,6 +574,18 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             &[plan.settings.model],
             &plan.settings.planner.durations,
         )?;
+        let differing = plan
+            .models
+            .differing(&ModelHashes::of(&models, &plan.settings));
+        if !differing.is_empty() {
+            eprintln!(
+                "note: replanning with other models than {} was made with ({}); give the \
+                 plan's with --tdc, --goals, --task-model or --action-model to replan as it was \
+                 planned",
+                args.plan.display(),
+                differing.join("; ")
+            );
+        }
         let replanner = Replanner {
             models: &models,
             settings: &plan.settings,

@@ -122,6 +122,30 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     // is a trace that would overwrite the plan.
     assert_eq!(plan_v["policy_dir"], "models/policy-gcbc");
     assert_eq!(plan_v["policy"].as_str().map(str::len), Some(16));
+    // It names its other models too, and replanning with other ones says which.
+    for m in ["tdc", "goals", "propagator"] {
+        assert_eq!(plan_v["models"][m].as_str().map(str::len), Some(16), "{m}");
+    }
+    let mut goals: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(common::root().join("models/goals.json")).unwrap(),
+    )
+    .unwrap();
+    goals["goals"][0][0] = 0.5.into();
+    let other_goals = tmp.path().join("goals.json");
+    std::fs::write(&other_goals, goals.to_string()).unwrap();
+    let replan = |extra: &[&str]| {
+        let mut args = vec!["execute", p, "--replays", "1", "--replan", "1"];
+        args.extend_from_slice(extra);
+        let out = belt(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        stderr(&out)
+    };
+    let err = replan(&["--goals", other_goals.to_str().unwrap()]);
+    assert!(
+        err.contains("note: replanning with other models than") && err.contains("goal samples: "),
+        "{err}"
+    );
+    assert!(!replan(&[]).contains("note: replanning"));
     let out = belt(&["execute", p, "--policy", "models/policy"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(

@@ -523,17 +523,10 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
 /// lack are not compared ([`settings_differ`]).
 pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
     let learned = |kind| models.learned.as_ref().and_then(|l| l.weights_hash(kind));
-    let goal_bits: Vec<u8> = models
-        .goals
-        .goals
-        .iter()
-        .flatten()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
     serde_json::json!({
         "task_model": learned(ModelKind::Task),
         "action_model": learned(ModelKind::Action),
-        "goals_hash": format!("{:016x}", belt_learn::data::fnv1a64(&goal_bits)),
+        "goals_hash": models.goals.hash(),
         "seed": cfg.seed,
         "replays": cfg.replays,
         "cem_iterations": cfg.cem_iterations,

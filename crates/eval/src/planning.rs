@@ -221,6 +221,18 @@ pub struct GoalBank {
 }
 
 impl GoalBank {
+    /// A hash of the goal states (FNV-1a over their `f32` bits, 16 hex digits): two banks
+    /// with the same source path and seed but other states differ here.
+    pub fn hash(&self) -> String {
+        let bits: Vec<u8> = self
+            .goals
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        format!("{:016x}", belt_learn::data::fnv1a64(&bits))
+    }
+
     /// Draws `count` states uniformly from the rows of a D_π folder (or of play data).
     pub fn draw(dir: &Path, count: usize, seed: u64) -> Result<Self> {
         Self::draw_from(dir, count, seed, false)
@@ -708,6 +720,53 @@ pub struct PlanOutput {
     /// its `--policy`; [`plan_chain`] leaves it `None`): `belt execute`'s default policy.
     #[serde(default)]
     pub policy_dir: Option<std::path::PathBuf>,
+    /// The other models the plan was made with, by hash; `belt execute --replan` says which
+    /// of them the models it replans with differ from. Empty in plans written before.
+    #[serde(default)]
+    pub models: ModelHashes,
+}
+
+/// The hashes of the models a plan uses beside its policy (`None`: not used, or not known).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ModelHashes {
+    /// The TDC's weights hash (the TDC-cutoff selector).
+    pub tdc: Option<String>,
+    /// The goal samples' [`GoalBank::hash`].
+    pub goals: Option<String>,
+    /// The learned propagator's weights hash (task or action model).
+    pub propagator: Option<String>,
+}
+
+impl ModelHashes {
+    /// The hashes of `models` that a plan of `settings` uses.
+    pub fn of(models: &Models, settings: &PlanSettings) -> Self {
+        Self {
+            tdc: matches!(settings.selector, SelectorKind::Tdc { .. })
+                .then(|| models.tdc.as_ref().map(|t| t.config().weights_hash.clone()))
+                .flatten(),
+            goals: Some(models.goals.hash()),
+            propagator: models
+                .learned
+                .as_ref()
+                .and_then(|l| l.weights_hash(settings.model)),
+        }
+    }
+
+    /// The models of `now` that differ from these (a plan's), as "name: plan's, now" lines;
+    /// a model either side does not know is not compared.
+    pub fn differing(&self, now: &Self) -> Vec<String> {
+        [
+            ("TDC", &self.tdc, &now.tdc),
+            ("goal samples", &self.goals, &now.goals),
+            ("propagator model", &self.propagator, &now.propagator),
+        ]
+        .into_iter()
+        .filter_map(|(name, a, b)| match (a, b) {
+            (Some(a), Some(b)) if a != b => Some(format!("{name}: {a} in the plan, {b} now")),
+            _ => None,
+        })
+        .collect()
+    }
 }
 
 /// Plans `problem` with BELT.
@@ -847,6 +906,7 @@ pub fn plan_chain_from(
         seconds,
         policy: Some(models.policy.config().weights_hash.clone()),
         policy_dir: None,
+        models: ModelHashes::of(models, settings),
     })
 }
 
