@@ -520,7 +520,7 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
 /// results file must match them, or its records would mix runs (a smoke test's 50 samples
 /// with the real run's 2,500, another task model). The policy is checked by its own field.
 /// A model a run did not load (`null`: chain-lmp needs no TDC) and a field older records
-/// lack are not compared ([`settings_differ`]).
+/// lack are not compared.
 pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
     let learned = |kind| models.learned.as_ref().and_then(|l| l.weights_hash(kind));
     serde_json::json!({
