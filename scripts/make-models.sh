@@ -20,10 +20,22 @@
 # sampling noise scale,
 # PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.2 --pause-probability 0.1",
 # the mix of the models before 2026-12-15).
+#
+# Each model goes into models/ as soon as it is trained (the GCBC first: D_pi is its rollouts),
+# so an interrupted run leaves new and old models side by side until it is rerun to the end;
+# `belt plan` / `belt eval` refuse a task model whose D_pi came from another policy. The
+# training lengths are the recipe's (models/train-*.toml and the counts below) and have no
+# smaller preset: the knobs above shorten only the data steps. A small end-to-end run of the
+# same commands, by hand with `--steps`, `--minutes` and `--count`: README "Learning".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # MINUTES, ROUNDS, CORRECTIONS, PLAY_ARGS and NOISE_SCALE: scripts/recipe.sh, sourced below.
 GCBC_STEPS=${GCBC_STEPS:-80000}
+round_steps=$(sed -n 's/^steps *= *\([0-9]*\).*/\1/p' models/train-gcbc.toml)
+if [ "$GCBC_STEPS" -lt "$round_steps" ]; then
+  echo "error: GCBC_STEPS=$GCBC_STEPS is below the $round_steps steps of each GCBC round (models/train-gcbc.toml), which the shipped GCBC continues; give at least $round_steps" >&2
+  exit 1
+fi
 # BELT=path runs a binary built before (e.g. a copy, while the tree is being edited).
 if [ -z "${BELT:-}" ]; then
   BELT=./target/release/belt
