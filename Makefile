@@ -2,12 +2,14 @@
 CARGO ?= cargo
 SEEDS ?= 50
 
-.PHONY: setup build test demo bench models eval fmt
+.PHONY: setup setup-test build test demo bench models eval fmt
 
-# Idempotent: installs MuJoCo 3.17.0's library from the PyPI wheel into third_party/mujoco, and
-# pyarrow (the tests' independent Parquet reader) into third_party/python.
+# Idempotent: installs MuJoCo 3.17.0's library from the PyPI wheel into third_party/mujoco.
 setup:
 	@bash scripts/setup-mujoco.sh
+
+# For the tests only: pyarrow (their independent Parquet reader) into third_party/python.
+setup-test: setup
 	@bash scripts/setup-pyarrow.sh
 
 build: setup
@@ -16,7 +18,7 @@ build: setup
 # Format check, lints as errors, the API docs with broken links as errors, then every test
 # (release: the planner tests plan thousands of nodes and the physics tests step MuJoCo;
 # optimised they run in seconds).
-test: setup
+test: setup-test
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps

@@ -2,19 +2,19 @@
 """Open a play-data folder with a Parquet reader that is not ours (pyarrow) and check it
 against its sidecar: row count, column names and count, and a few values.
 
-    make setup        # installs pyarrow into third_party/python
+    make setup-test   # installs pyarrow into third_party/python
     python3 scripts/check-parquet.py out/play
 """
 import json
 import sys
 from pathlib import Path
 
-# `make setup` installs pyarrow into the repository's third_party/python.
+# `make setup-test` installs pyarrow into the repository's third_party/python.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "third_party" / "python"))
 try:
     import pyarrow.parquet as pq
 except ImportError:
-    sys.exit("pyarrow is not installed: run `make setup` (scripts/setup-pyarrow.sh), or pip install pyarrow")
+    sys.exit("pyarrow is not installed: run `make setup-test` (scripts/setup-pyarrow.sh), or pip install pyarrow")
 
 folder = Path(sys.argv[1] if len(sys.argv) > 1 else "out/play")
 sidecar = json.loads((folder / "play.json").read_text())

@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Install pyarrow, a Parquet reader that is not ours, into third_party/python (git-ignored),
 # for `make test`'s cross-check of the play data (crates/learn/tests/data_io.rs) and for
-# scripts/check-parquet.py. Nothing outside the repository is touched: no virtual environment,
-# no system or user site-packages; the test and the script put third_party/python on their path.
+# scripts/check-parquet.py (`make setup-test`, which `make test` runs). No virtual environment
+# and no system or user site-packages are touched (pip's download cache aside); the test and the
+# script put third_party/python on their path.
 #
-# Idempotent: does nothing when this version is already in place. Only needs PyPI.
+# Idempotent: does nothing when this version already imports with this python3 (pyarrow is
+# compiled for one Python version: after a python3 upgrade it is installed again). Only needs
+# PyPI. pyarrow 18.1.0 has wheels for CPython 3.9 to 3.13.
 set -euo pipefail
 
 PYARROW_VERSION="18.1.0"
@@ -12,7 +15,7 @@ repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 dest="${repo_root}/third_party/python"
 stamp="${dest}/.pyarrow-${PYARROW_VERSION}"
 
-if [ -f "${stamp}" ]; then
+if [ -f "${stamp}" ] && PYTHONPATH="${dest}" python3 -c "import pyarrow.parquet" 2>/dev/null; then
   echo "pyarrow ${PYARROW_VERSION} already present in ${dest}"
   exit 0
 fi
@@ -32,7 +35,7 @@ rm -rf "${part}"
 if ! PIP_ROOT_USER_ACTION=ignore python3 -m pip install --quiet --disable-pip-version-check --no-deps --only-binary=:all: \
   --target "${part}" "pyarrow==${PYARROW_VERSION}"; then
   rm -rf "${part}"
-  echo "error: 'pip install pyarrow==${PYARROW_VERSION}' failed (is PyPI reachable? is there a wheel for $(python3 --version)?)" >&2
+  echo "error: 'pip install pyarrow==${PYARROW_VERSION}' failed (is PyPI reachable? its wheels cover CPython 3.9 to 3.13; this is $(python3 --version))" >&2
   exit 1
 fi
 PYTHONPATH="${part}" python3 -c "import pyarrow.parquet" || {

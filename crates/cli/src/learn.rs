@@ -756,9 +756,9 @@ enum TdcWhat {
         /// TDC folder.
         #[arg(long)]
         model: PathBuf,
-        /// The data folders it was trained on (same order), comma separated: pairs from their
-        /// held-out episodes. Without it, fresh play and rollouts (the options below; `--seed`
-        /// also seeds the pair draw).
+        /// Data folders, comma separated: a folder the TDC was trained on (known by its hash,
+        /// in any order) gives its held-out episodes, any other folder every episode. Without
+        /// it, fresh play and rollouts (the options below; `--seed` also seeds the pair draw).
         #[arg(long, value_delimiter = ',')]
         data: Vec<PathBuf>,
         /// Pairs to evaluate.

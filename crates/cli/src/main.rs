@@ -108,8 +108,13 @@ fn negative_numbers(cmd: clap::Command) -> clap::Command {
         .get_subcommands()
         .map(|c| c.get_name().to_string())
         .collect();
+    // Only arguments that take values (clap refuses the setting on a plain flag, in a debug
+    // build's checks).
     names.into_iter().fold(
-        cmd.mut_args(|a| a.allow_negative_numbers(true)),
+        cmd.mut_args(|a| {
+            let takes = a.get_action().takes_values();
+            a.allow_negative_numbers(takes)
+        }),
         |cmd, name| cmd.mut_subcommand(name, negative_numbers),
     )
 }
@@ -170,6 +175,35 @@ fn run(cli: Cli) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    /// Every value-taking argument of every command takes negative numbers, no flag does (a
+    /// debug build's clap asserts that), and the command tree passes clap's own checks.
+    #[test]
+    fn negative_numbers_go_to_value_arguments_only() {
+        fn walk(cmd: &clap::Command, seen: &mut usize) {
+            for a in cmd.get_arguments() {
+                let takes = a.get_action().takes_values();
+                assert_eq!(
+                    a.is_allow_negative_numbers_set(),
+                    takes,
+                    "{} --{:?}",
+                    cmd.get_name(),
+                    a.get_long()
+                );
+                *seen += usize::from(takes);
+            }
+            for c in cmd.get_subcommands() {
+                walk(c, seen);
+            }
+        }
+        let cmd = negative_numbers(Cli::command());
+        let mut seen = 0;
+        walk(&cmd, &mut seen);
+        assert!(seen > 50, "{seen} value arguments");
+        cmd.debug_assert();
+    }
+
     #[test]
     fn a_frames_folder_loses_only_the_earlier_runs_frames_of_its_prefix() {
         let dir = tempfile::tempdir().unwrap();

@@ -819,6 +819,15 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             summary.unchecked
         );
     }
+    if summary.partly_checked > 0 {
+        eprintln!(
+            "{}: {} of its records were written before records named their {}; those were \
+             taken to match this run's",
+            args.out.display(),
+            summary.partly_checked,
+            summary.unrecorded.join(", ")
+        );
+    }
     let rate = summary.pairs_per_hour().map_or(String::new(), |r| {
         format!(
             " in {:.1} s on {} threads ({r:.0} pairs per hour)",

@@ -647,14 +647,14 @@ fn mend_last_line(path: &Path, last: LastLine) -> Result<usize> {
 }
 
 /// Refuses to resume into records made otherwise than this run would make them; returns how
-/// many records could not be checked (written before records carried their settings).
+/// far the records could be checked ([`Unchecked`]).
 fn check_resumable(
     path: &Path,
     records: &[EvalRecord],
     models: &Models,
     cfg: &EvalConfig,
     chains: &[(usize, Vec<Task>)],
-) -> Result<usize> {
+) -> Result<Unchecked> {
     let refuse = |reason: String| EvalError::OtherRun {
         path: path.to_path_buf(),
         reason: format!("{reason}; resuming would mix runs: give another --out or remove the file"),
@@ -680,20 +680,38 @@ fn check_resumable(
         )));
     }
     let want = run_settings(models, cfg);
-    let mut unchecked = 0;
+    let mut unchecked = Unchecked::default();
     for r in records {
         match &r.settings {
-            None => unchecked += 1,
+            None => unchecked.records += 1,
             Some(have) => {
                 if let Some(which) = settings_differ(have, &want) {
                     return Err(refuse(format!(
                         "its results were made with other settings ({which})"
                     )));
                 }
+                let absent: Vec<String> = want
+                    .as_object()
+                    .into_iter()
+                    .flatten()
+                    .filter(|(k, v)| !v.is_null() && have.get(k.as_str()).is_none())
+                    .map(|(k, _)| k.clone())
+                    .collect();
+                unchecked.partly += usize::from(!absent.is_empty());
+                unchecked.fields.extend(absent);
             }
         }
     }
     Ok(unchecked)
+}
+
+/// What [`check_resumable`] could not check: records written before records carried their
+/// settings, and records whose settings lack some of this run's fields.
+#[derive(Debug, Default)]
+struct Unchecked {
+    records: usize,
+    partly: usize,
+    fields: BTreeSet<String>,
 }
 
 /// How the settings a record was made with (`have`) differ from this run's (`want`), both
@@ -789,6 +807,13 @@ pub struct EvalSummary {
     /// before records carried them ([`EvalRecord::settings`]).
     #[serde(default)]
     pub unchecked: usize,
+    /// Records skipped whose settings lack some of the fields this run records (written
+    /// before records carried them: [`EvalSummary::unrecorded`]); the rest were checked.
+    #[serde(default)]
+    pub partly_checked: usize,
+    /// The fields those records lack (e.g. `task_model`).
+    #[serde(default)]
+    pub unrecorded: Vec<String>,
     /// Wall time of the pairs run now (s), reading and checking the file aside.
     #[serde(default)]
     pub seconds: f64,
@@ -832,7 +857,7 @@ pub fn run_eval(
     }
     // Held until the run ends: a second run into the same file would append the same pairs.
     let _lock = ResultsLock::acquire(out)?;
-    let (mut cut_bytes, mut unchecked) = (0, 0);
+    let (mut cut_bytes, mut unchecked) = (0, Unchecked::default());
     let done: BTreeSet<(String, usize, usize)> = if out.exists() {
         let (records, last) = read_for_append(out)?;
         unchecked = check_resumable(out, &records, models, cfg, chains)?;
@@ -893,7 +918,9 @@ pub fn run_eval(
         skipped,
         ran,
         cut_bytes,
-        unchecked,
+        unchecked: unchecked.records,
+        partly_checked: unchecked.partly,
+        unrecorded: unchecked.fields.into_iter().collect(),
         seconds: t_run.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
     })

@@ -409,6 +409,25 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     std::fs::write(&legacy, &old).unwrap();
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &legacy, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.ran, s.unchecked), (6, 0, 6));
+    // Records whose settings lack a field this run records (written before it was recorded)
+    // are checked on the rest, and counted with the fields they lack.
+    let partial = dir.path().join("partial.jsonl");
+    let old: String = text
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["settings"]
+                .as_object_mut()
+                .unwrap()
+                .remove("goals_hash")
+                .unwrap();
+            format!("{v}\n")
+        })
+        .collect();
+    std::fs::write(&partial, &old).unwrap();
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &partial, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.unchecked, s.partly_checked), (6, 0, 6));
+    assert_eq!(s.unrecorded, ["goals_hash"]);
     // While another live process holds the file's lock, a run is refused and the file left
     // as it is; a lock whose process is gone (a killed run) is taken over.
     let lock = dir.path().join("results.jsonl.lock");

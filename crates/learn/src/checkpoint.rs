@@ -46,10 +46,28 @@ pub struct CheckpointMetrics {
 /// evaluation.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Interval {
-    /// One sum per figure, in the training loop's order.
+    /// One sum per figure, in the training loop's order (written as each `f64`'s bits: a
+    /// decimal in JSON need not read back to the same `f64`).
+    #[serde(with = "f64_bits")]
     pub sums: Vec<f64>,
     /// Training steps summed.
     pub steps: usize,
+}
+
+/// `Vec<f64>` (de)serialised as the `u64` bits of each value, exactly.
+mod f64_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(v.iter().map(|x| x.to_bits()))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<u64>::deserialize(d)?
+            .into_iter()
+            .map(f64::from_bits)
+            .collect())
+    }
 }
 
 impl Interval {
@@ -79,7 +97,9 @@ impl Interval {
             return Err(LearnError::CorruptCheckpoint {
                 path: dir.to_path_buf(),
                 reason: format!(
-                    "its metrics' interval holds {} sums; this training loop keeps {figures}",
+                    "its losses since the last evaluation hold {} figures where this kind of \
+                     training keeps {figures}: it was written by another trainer or version; \
+                     remove the checkpoint folder to resume from the one before",
                     self.sums.len()
                 ),
             });
@@ -365,8 +385,19 @@ mod tests {
         let e = i.resumed(3, Path::new("ck")).unwrap_err();
         assert!(
             e.to_string()
-                .contains("holds 2 sums; this training loop keeps 3"),
+                .contains("hold 2 figures where this kind of training keeps 3"),
             "{e}"
+        );
+        // The sums read back bit for bit.
+        let odd = Interval {
+            sums: vec![0.1 + 0.2, 1.0 / 3.0, f64::MIN_POSITIVE],
+            steps: 3,
+        };
+        let text = serde_json::to_string(&odd).unwrap();
+        assert_eq!(
+            serde_json::from_str::<Interval>(&text).unwrap(),
+            odd,
+            "{text}"
         );
         // A checkpoint written at an evaluation step (or before the field existed) has none.
         assert!(Interval::default().resumed(3, Path::new("ck")).is_ok());

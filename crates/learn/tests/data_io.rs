@@ -82,7 +82,7 @@ fn wrong_vector_lengths_are_rejected() {
     assert!(matches!(err, LearnError::Shape { .. }), "{err}");
 }
 
-/// pyarrow, a Parquet reader that is not ours (installed by `make setup` into
+/// pyarrow, a Parquet reader that is not ours (installed by `make setup-test` into
 /// third_party/python), sees the same columns and values.
 #[test]
 fn python_reader_sees_the_same_table() {
@@ -95,7 +95,7 @@ fn python_reader_sees_the_same_table() {
     let import = python().args(["-c", "import pyarrow.parquet"]).output();
     assert!(
         import.as_ref().is_ok_and(|o| o.status.success()),
-        "pyarrow does not import from {}: run `make setup` (scripts/setup-pyarrow.sh) first ({})",
+        "pyarrow does not import from {}: run `make setup-test` (scripts/setup-pyarrow.sh) first ({})",
         site.display(),
         match &import {
             Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),

@@ -229,7 +229,8 @@ fn resumed_run_equals_uninterrupted_run() {
     toy_rollouts(&d, 40, 2);
     let c = DynamicsConfig {
         checkpoint_every: 3,
-        eval_every: 3,
+        // Evaluations at 2, 4, 6: the run stopped at 3 resumes between two of them.
+        eval_every: 2,
         ..cfg(7)
     };
     let full = train_task_model(&c, &d, &tmp.path().join("a"), go()).unwrap();

@@ -82,7 +82,8 @@ fn resumed_run_equals_uninterrupted_run() {
     synthetic::write_reaching_play(&d, 4, 120, 20, 6).unwrap();
     let c = TdcConfig {
         checkpoint_every: 3,
-        eval_every: 3,
+        // Evaluations at 2, 4, 6: the run stopped at 3 resumes between two of them.
+        eval_every: 2,
         ..cfg(6)
     };
     let full = train_tdc(&c, &[d.as_path()], &tmp.path().join("a"), |_| {
