@@ -589,6 +589,21 @@ pub fn train_tdc(
     let start = Instant::now();
     let device = make_device_ordinal(cfg.cuda_device)?;
     let data = load_all(data_dirs)?;
+    // The same data twice would weigh it double, and `tdc_check` could not tell its copies'
+    // splits apart.
+    for (i, d) in data.iter().enumerate() {
+        if let Some(j) = data[..i]
+            .iter()
+            .position(|e| e.sidecar.data_hash == d.sidecar.data_hash)
+        {
+            return Err(LearnError::Config(format!(
+                "the data folders {} and {} hold the same data (hash {}); give each once",
+                data_dirs[j].display(),
+                data_dirs[i].display(),
+                d.sidecar.data_hash
+            )));
+        }
+    }
     let s = data[0].state_dim();
     let dims = cfg.dims(s);
     dims.validate()?;

@@ -40,6 +40,14 @@ fn learns_better_than_chance_on_toy_play() {
     assert_eq!(csv.lines().count(), 1 + 6);
     let check = tdc_check(&rep.tdc_dir, &[d.as_path()], 2_000, 1).unwrap();
     assert!(check.held_out);
+    let e = train_tdc(
+        &cfg(1),
+        &[d.as_path(), d.as_path()],
+        &tmp.path().join("twice"),
+        |_| ControlFlow::Continue(()),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("hold the same data"), "{e}");
     assert_eq!(check.unseen_folders, 0);
     // A folder it was not trained on is known by its hash, whatever its place in the list:
     // every episode of it is used, and the training folder still gives its held-out ones.
