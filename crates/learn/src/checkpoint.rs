@@ -370,6 +370,44 @@ pub(crate) fn check_resume_key(
     Ok(())
 }
 
+/// The fields in which two JSON descriptions differ, `a` the stored one ("there") and `b`
+/// this run's ("now"), as dotted paths into nested objects (`settings.seed: 1 there, 2 now`),
+/// for an error message.
+pub fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> String {
+    fn walk(
+        prefix: &str,
+        a: Option<&serde_json::Value>,
+        b: Option<&serde_json::Value>,
+        out: &mut Vec<String>,
+    ) {
+        if a == b {
+            return;
+        }
+        if let (Some(serde_json::Value::Object(a)), Some(serde_json::Value::Object(b))) = (a, b) {
+            let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                walk(&path, a.get(k), b.get(k), out);
+            }
+            return;
+        }
+        let show = |v: Option<&serde_json::Value>| {
+            v.map_or_else(|| "none".to_string(), serde_json::Value::to_string)
+        };
+        let name = if prefix.is_empty() { "the job" } else { prefix };
+        out.push(format!("{name}: {} there, {} now", show(a), show(b)));
+    }
+    let mut out = Vec::new();
+    walk("", Some(a), Some(b), &mut out);
+    out.join("; ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -944,7 +944,7 @@ fn check_resume(
         ResumeKey {
             layout_hash: &c.layout.hash,
             data_hash: &c.data_hash,
-            dims: format!("{:?}", c.dims),
+            dims: serde_json::to_string(&c.dims).unwrap_or_default(),
             train: serde_json::to_string(&c.train.resume_key()).unwrap_or_default(),
         }
     }

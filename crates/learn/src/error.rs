@@ -161,7 +161,8 @@ pub enum LearnError {
     },
     /// A checkpoint in the output folder belongs to another configuration or data set.
     #[error(
-        "cannot resume from {path}: its {field} is {actual}, this run's is {expected} (use a fresh output folder)"
+        "cannot resume from {path}: its {field} differs ({}); use a fresh output folder",
+        resume_difference(.actual, .expected)
     )]
     ResumeMismatch {
         /// The checkpoint folder.
@@ -268,4 +269,18 @@ pub(crate) fn read_model_file(dir: &Path, file: &str, what: &'static str) -> Res
 pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> LearnError {
     let path = path.into();
     move |source| LearnError::Io { path, source }
+}
+
+/// How a checkpoint's value differs from this run's: field by field where both are JSON
+/// objects (a configuration), else the two values.
+fn resume_difference(checkpoint: &str, now: &str) -> String {
+    match (
+        serde_json::from_str::<serde_json::Value>(checkpoint),
+        serde_json::from_str::<serde_json::Value>(now),
+    ) {
+        (Ok(a @ serde_json::Value::Object(_)), Ok(b @ serde_json::Value::Object(_))) => {
+            crate::checkpoint::differing_fields(&a, &b)
+        }
+        _ => format!("{checkpoint} there, {now} now"),
+    }
 }

@@ -161,6 +161,7 @@ fn resumed_run_equals_uninterrupted_run() {
         matches!(&e, LearnError::ResumeMismatch { field, .. } if field.contains("config")),
         "{e}"
     );
+    assert!(e.to_string().contains("lr: 0.003 there, 0.0001 now"), "{e}");
 }
 
 #[test]

@@ -337,6 +337,12 @@ fn same_seed_same_bytes_and_resume_matches_uninterrupted() {
     };
     let err = train_on_data(&other, &data, &c_dir, go()).unwrap_err();
     assert!(matches!(err, LearnError::ResumeMismatch { .. }), "{err}");
+    // The message names the field that differs, not both whole configurations.
+    let text = err.to_string();
+    assert!(
+        text.contains("network dims differs (hidden: 64 there, 48 now)"),
+        "{text}"
+    );
 }
 
 #[test]
