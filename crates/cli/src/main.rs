@@ -100,7 +100,7 @@ pub(crate) fn frames_folder(dir: &std::path::Path, prefix: &str) -> Result<()> {
     Ok(())
 }
 
-/// Every argument of every command takes a negative number as its value, so that `--steps -3`
+/// Every value-taking argument of every command takes a negative number as its value, so that `--steps -3`
 /// reaches the value's own check, which names what is accepted, rather than clap's
 /// "unexpected argument '-3' found".
 fn negative_numbers(cmd: clap::Command) -> clap::Command {

@@ -6,20 +6,17 @@
 //! of the action model (one edge of 32 control steps).
 
 use std::hint::black_box;
-use std::path::Path;
 
 use belt_learn::{ActionModel, DynamicsScratch, TaskModel};
 use criterion::{Criterion, criterion_group, criterion_main};
+
+mod common;
+use common::{goal_states, models};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 
 const T: u32 = 32;
-
-/// The committed models folder.
-fn models() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../models"))
-}
 
 fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
@@ -28,10 +25,7 @@ fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
 fn bench(c: &mut Criterion) {
     let task = TaskModel::load(models().join("task-model")).unwrap();
     let action = ActionModel::load(models().join("action-model")).unwrap();
-    let path = models().join("goals.json");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let states: Vec<Vec<f32>> = serde_json::from_value(v["goals"].clone()).unwrap();
+    let states = goal_states();
     let (x, goal) = (&states[0], &states[1]);
     let s = x.len();
     let mut rng = ChaCha8Rng::seed_from_u64(1);

@@ -6,25 +6,13 @@
 //! forces one thread.
 
 use std::hint::black_box;
-use std::path::Path;
 
 use belt_core::{NUM_BINS, TemporalDistance};
 use belt_learn::Tdc;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
-/// The committed models folder.
-fn models() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../models"))
-}
-
-/// BELT's goal samples: real D_π states.
-fn goal_states() -> Vec<Vec<f32>> {
-    let path = models().join("goals.json");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    serde_json::from_value(v["goals"].clone()).unwrap()
-}
-
+mod common;
+use common::{goal_states, models};
 fn bench(c: &mut Criterion) {
     let mut tdc = Tdc::load(models().join("tdc")).unwrap();
     let states = goal_states();

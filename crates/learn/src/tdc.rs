@@ -541,11 +541,22 @@ type EpisodeList = Vec<(usize, Range<usize>)>;
 fn split_all(data: &[PlayData], val_fraction: f64, seed: u64) -> (EpisodeList, EpisodeList) {
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for (d, pd) in data.iter().enumerate() {
-        let (t, v) = split_episodes(pd.episodes.len(), val_fraction, seed ^ d as u64);
+        let (t, v) = split_folder(pd, d, val_fraction, seed);
         train.extend(t.into_iter().map(|e| (d, pd.episodes[e].clone())));
         val.extend(v.into_iter().map(|e| (d, pd.episodes[e].clone())));
     }
     (train, val)
+}
+
+/// The (training, validation) episode indices of `pd`, the `index`-th data folder of a TDC's
+/// training: the split training made and [`tdc_check`] reproduces.
+fn split_folder(
+    pd: &PlayData,
+    index: usize,
+    val_fraction: f64,
+    seed: u64,
+) -> (Vec<usize>, Vec<usize>) {
+    split_episodes(pd.episodes.len(), val_fraction, seed ^ index as u64)
 }
 
 /// Result of [`train_tdc`].
@@ -1331,8 +1342,7 @@ pub fn tdc_check(
     for (d, pd) in data.iter().enumerate() {
         let picked = match recorded.iter().position(|h| *h == pd.sidecar.data_hash) {
             Some(i) => {
-                let (t, v) =
-                    split_episodes(pd.episodes.len(), cfg.val_fraction, cfg.seed ^ i as u64);
+                let (t, v) = split_folder(pd, i, cfg.val_fraction, cfg.seed);
                 if v.is_empty() {
                     held_out = false;
                     t
