@@ -54,6 +54,14 @@ fn a_stopped_play_recording_resumes_to_the_same_bytes() {
         !stopped.join("play.json").exists(),
         "no sidecar for an unfinished folder"
     );
+    // The data written so far keeps a name of its own, so no `play.parquet` is left that is
+    // not whole, and loading the folder says what to do.
+    assert!(!stopped.join("play.parquet").exists());
+    assert!(stopped.join("play.parquet.partial").is_file());
+    let e = belt_learn::PlayData::load(&stopped)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("partial/") && e.contains("rerun"), "{e}");
     // Other settings into the same folder are refused, naming what differs.
     let e = record_play_segmented(1.0, config(5), 400, &stopped, go).unwrap_err();
     assert!(e.to_string().contains("config.seed: 4 there, 5 now"), "{e}");
@@ -78,4 +86,5 @@ fn a_stopped_play_recording_resumes_to_the_same_bytes() {
         );
     }
     assert!(!stopped.join("partial").exists());
+    assert!(!stopped.join("play.parquet.partial").exists());
 }

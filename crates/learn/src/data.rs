@@ -94,6 +94,35 @@ pub struct PlaySidecar {
     pub data_hash: String,
 }
 
+/// Where a writer puts a data file while it is being written: `<name>.partial` beside it. The
+/// file gets its own name only once it is complete, so an interrupted recording never leaves a
+/// `play.parquet` (or `rollouts.parquet`) that is not whole.
+fn partial_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".partial");
+    path.with_file_name(name)
+}
+
+/// Closes a finished data file under its final name: renames `<path>.partial` to `path` and
+/// returns the FNV-1a hash of its bytes, 16 hex digits.
+fn install_data_file(path: &Path) -> Result<String> {
+    let tmp = partial_path(path);
+    let bytes = std::fs::read(&tmp).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))?;
+    Ok(format!("{:016x}", fnv1a64(&bytes)))
+}
+
+/// Writes a sidecar through a temporary file and a rename, so it is either whole or absent.
+fn write_sidecar(path: &Path, value: &impl Serialize) -> Result<()> {
+    let json = serde_json::to_string_pretty(value).map_err(|source| LearnError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let tmp = partial_path(path);
+    std::fs::write(&tmp, json).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))
+}
+
 /// FNV-1a, 64 bit: tiny, dependency-free and plenty to detect a changed file.
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -168,8 +197,9 @@ pub struct PlayWriter {
 }
 
 impl PlayWriter {
-    /// Creates `dir` (if needed) and opens the Parquet file in it. An existing sidecar is
-    /// removed first, so a folder is never left with a sidecar that describes other data.
+    /// Creates `dir` (if needed) and opens the Parquet file in it, as `play.parquet.partial`
+    /// until [`PlayWriter::finish`] gives it its name. An existing sidecar is removed first, so
+    /// a folder is never left with a sidecar that describes other data.
     pub fn create(dir: impl AsRef<Path>, meta: PlayMeta) -> Result<Self> {
         validate_meta(&meta)?;
         let dir = dir.as_ref().to_path_buf();
@@ -178,7 +208,7 @@ impl PlayWriter {
         if sidecar.exists() {
             std::fs::remove_file(&sidecar).map_err(io_err(&sidecar))?;
         }
-        let path = dir.join(DATA_FILE);
+        let path = partial_path(&dir.join(DATA_FILE));
         let file = File::create(&path).map_err(io_err(&path))?;
         let schema = Arc::new(schema_for(&meta));
         let props = WriterProperties::builder()
@@ -280,7 +310,7 @@ impl PlayWriter {
         if self.episode_col.is_empty() {
             return Ok(());
         }
-        let path = self.dir.join(DATA_FILE);
+        let path = partial_path(&self.dir.join(DATA_FILE));
         let mut cols: Vec<ArrayRef> = Vec::with_capacity(self.schema.fields().len());
         cols.push(Arc::new(UInt32Array::from(std::mem::take(
             &mut self.episode_col,
@@ -302,32 +332,28 @@ impl PlayWriter {
         Ok(())
     }
 
-    /// Flushes the last rows, closes the Parquet file, hashes it and writes the sidecar.
+    /// Flushes the last rows, closes the Parquet file, gives it its name (`play.parquet`),
+    /// hashes it and writes the sidecar.
     pub fn finish(mut self) -> Result<PlaySidecar> {
         self.flush()?;
         let path = self.dir.join(DATA_FILE);
         if let Some(w) = self.writer.take() {
             w.close().map_err(|source| LearnError::Parquet {
-                path: path.clone(),
+                path: partial_path(&path),
                 source,
             })?;
         }
-        let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+        let data_hash = install_data_file(&path)?;
         let sidecar = PlaySidecar {
             format_version: FORMAT_VERSION,
             episodes: self.episodes,
             rows: self.rows,
             duration_minutes: self.rows as f64 / self.meta.control_hz.max(f64::MIN_POSITIVE) / 60.0,
             data_file: DATA_FILE.to_string(),
-            data_hash: format!("{:016x}", fnv1a64(&bytes)),
+            data_hash,
             meta: self.meta.clone(),
         };
-        let side_path = self.dir.join(SIDECAR_FILE);
-        let json = serde_json::to_string_pretty(&sidecar).map_err(|source| LearnError::Json {
-            path: side_path.clone(),
-            source,
-        })?;
-        std::fs::write(&side_path, json).map_err(io_err(&side_path))?;
+        write_sidecar(&self.dir.join(SIDECAR_FILE), &sidecar)?;
         Ok(sidecar)
     }
 }
@@ -354,6 +380,14 @@ fn missing_sidecar(dir: &Path, file: &str, kind: &'static str, writers: &str) ->
         format!(
             "it has no `{file}` but an unfinished run's partial/; rerun the command that \
              started it to finish it"
+        )
+    } else if let Some(data) = [DATA_FILE, ROLLOUT_DATA_FILE]
+        .into_iter()
+        .find(|data| partial_path(&dir.join(data)).is_file())
+    {
+        format!(
+            "it has no `{file}` but an interrupted writer's `{data}.partial`; rerun the \
+             command that wrote it"
         )
     } else if file != SIDECAR_FILE && dir.join(SIDECAR_FILE).is_file() {
         format!("it has play data but no `{file}`; give a folder written by {writers}")
@@ -796,26 +830,21 @@ impl RolloutWriter {
                 path: path.clone(),
                 source,
             })?;
-        let file = File::create(&path).map_err(io_err(&path))?;
+        let tmp = partial_path(&path);
+        let file = File::create(&tmp).map_err(io_err(&tmp))?;
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
             .build();
         let pq = |source| LearnError::Parquet {
-            path: path.clone(),
+            path: tmp.clone(),
             source,
         };
         let mut w = ArrowWriter::try_new(file, schema, Some(props)).map_err(pq)?;
         w.write(&batch).map_err(pq)?;
         w.close().map_err(pq)?;
-        let bytes = std::fs::read(&path).map_err(io_err(&path))?;
-        self.info.data_hash = format!("{:016x}", fnv1a64(&bytes));
+        self.info.data_hash = install_data_file(&path)?;
         self.info.rollouts = self.rows.len() as u64;
-        let side = self.dir.join(ROLLOUT_SIDECAR_FILE);
-        let json = serde_json::to_string_pretty(&self.info).map_err(|source| LearnError::Json {
-            path: side.clone(),
-            source,
-        })?;
-        std::fs::write(&side, json).map_err(io_err(&side))?;
+        write_sidecar(&self.dir.join(ROLLOUT_SIDECAR_FILE), &self.info)?;
         Ok((play, self.info))
     }
 }

@@ -63,6 +63,32 @@ fn missing_sidecar_is_a_clear_error() {
 }
 
 #[test]
+fn an_unfinished_writer_leaves_no_data_file_under_its_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut w = PlayWriter::create(dir.path(), synthetic::meta(5)).unwrap();
+    w.begin_episode();
+    w.push_step(&[0.0; 4], &[0.0; 3]).unwrap();
+    // Dropped without `finish`, as a killed recording would leave it.
+    drop(w);
+    assert!(!dir.path().join(DATA_FILE).exists());
+    assert!(dir.path().join("play.parquet.partial").is_file());
+    let err = PlayData::load(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("interrupted writer's `play.parquet.partial`") && err.contains("rerun"),
+        "{err}"
+    );
+    // Writing the folder again replaces the unfinished file and ends with the data alone.
+    synthetic::write_reaching_play(dir.path(), 2, 10, 5, 1).unwrap();
+    PlayData::load(dir.path()).unwrap();
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, [SIDECAR_FILE, DATA_FILE]);
+}
+
+#[test]
 fn changed_data_file_is_caught_by_the_hash() {
     let dir = tempfile::tempdir().unwrap();
     synthetic::write_reaching_play(dir.path(), 2, 10, 5, 1).unwrap();
