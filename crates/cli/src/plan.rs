@@ -13,7 +13,7 @@ use belt_eval::planning::{
     execute_replanning, execute_traced, plan_chain,
 };
 use belt_eval::report::{Report, report};
-use belt_learn::Tdc;
+use belt_learn::{Policy, Tdc};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -78,19 +78,34 @@ impl ModelArgs {
     /// `kinds` (the task model checked against the policy). A folder the run does not use
     /// is not read.
     fn load(&self, need_tdc: bool, kinds: &[ModelKind], durations: &[u32]) -> Result<Models> {
+        self.load_with(None, need_tdc, kinds, durations)
+    }
+
+    /// [`ModelArgs::load`] with the policy already loaded from [`ModelArgs::policy_dir`]
+    /// where `policy` is given (`belt execute` has read it to check the plan's).
+    fn load_with(
+        &self,
+        policy: Option<Policy>,
+        need_tdc: bool,
+        kinds: &[ModelKind],
+        durations: &[u32],
+    ) -> Result<Models> {
         let need_task = kinds.contains(&ModelKind::Task);
         let need_action = kinds.contains(&ModelKind::Action);
         let layout = layout_info();
         let policy_dir = self.policy_dir();
         check_models_here(&[
-            ("--policy", &policy_dir, true),
+            ("--policy", &policy_dir, policy.is_none()),
             ("--tdc", &self.tdc, need_tdc),
             ("--goals", &self.goals, true),
             ("--task-model", &self.task_model, need_task),
             ("--action-model", &self.action_model, need_action),
         ])?;
-        let policy = load_policy(&policy_dir)
-            .with_context(|| format!("loading the policy from {}", policy_dir.display()))?;
+        let policy = match policy {
+            Some(policy) => policy,
+            None => load_policy(&policy_dir)
+                .with_context(|| format!("loading the policy from {}", policy_dir.display()))?,
+        };
         let tdc = if need_tdc {
             Some(Arc::new(
                 Tdc::load_for_layout(&self.tdc, &layout)
@@ -569,7 +584,8 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     let layout = layout_info();
     let traced = if args.replan > 0 {
         let need_tdc = matches!(plan.settings.selector, SelectorKind::Tdc { .. });
-        let models = model_args.load(
+        let models = model_args.load_with(
+            Some(policy),
             need_tdc,
             &[plan.settings.model],
             &plan.settings.planner.durations,
