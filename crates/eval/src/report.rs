@@ -81,8 +81,20 @@ pub struct FamilyRow {
     pub sim: Option<Rates>,
     /// BELT with the task model.
     pub task: Option<Rates>,
+    /// Task-model solution found over simulator solution found (the paper's first ratio).
+    pub found_ratio: Option<f64>,
+    /// Task-model feasible over simulator feasible (the paper's second ratio).
+    pub feasible_ratio: Option<f64>,
     /// Task-model success rate over simulator success rate.
     pub success_ratio: Option<f64>,
+}
+
+/// `task / sim` where both exist and `sim` is above 0 (the paper's "--" otherwise).
+fn ratio(sim: Option<f64>, task: Option<f64>) -> Option<f64> {
+    match (sim, task) {
+        (Some(a), Some(b)) if a > 0.0 => Some(b / a),
+        _ => None,
+    }
 }
 
 /// One point of the bias figure.
@@ -289,37 +301,39 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
             .cloned()
     };
     let (sim_m, task_m) = (pick("belt-sim"), pick("belt-task"));
-    let family_rates = |m: &Option<String>, fam: TaskFamily| -> Option<Rates> {
+    // Chains containing a task of the family (`None`: every chain, the paper's "overall").
+    let family_rates = |m: &Option<String>, fam: Option<TaskFamily>| -> Option<Rates> {
         let chains = by.get(m.as_ref()?)?;
         let recs: Vec<&EvalRecord> = chains
             .values()
             .copied()
             .filter(|r| {
-                r.chain
-                    .split(',')
-                    .filter_map(|n| n.parse::<Task>().ok())
-                    .any(|t| t.family() == fam)
+                fam.is_none_or(|fam| {
+                    r.chain
+                        .split(',')
+                        .filter_map(|n| n.parse::<Task>().ok())
+                        .any(|t| t.family() == fam)
+                })
             })
             .collect();
         (!recs.is_empty()).then(|| rates(&recs, replays_of(&recs)))
     };
-    let table2 = TaskFamily::ALL
-        .iter()
-        .map(|&fam| {
+    let table2 = std::iter::once(None)
+        .chain(TaskFamily::ALL.iter().map(|&f| Some(f)))
+        .map(|fam| {
             let sim = family_rates(&sim_m, fam);
             let task = family_rates(&task_m, fam);
-            let success_ratio = match (&sim, &task) {
-                (Some(s), Some(t)) => match (s.success_rate, t.success_rate) {
-                    (Some(a), Some(b)) if a > 0.0 => Some(b / a),
-                    _ => None,
-                },
-                _ => None,
-            };
+            let of = |r: &Option<Rates>, f: fn(&Rates) -> Option<f64>| r.as_ref().and_then(f);
             FamilyRow {
-                family: fam.to_string(),
+                family: fam.map_or_else(|| "overall".to_string(), |f| f.to_string()),
+                found_ratio: ratio(
+                    of(&sim, |r| Some(r.solution_found)),
+                    of(&task, |r| Some(r.solution_found)),
+                ),
+                feasible_ratio: ratio(of(&sim, |r| r.feasible), of(&task, |r| r.feasible)),
+                success_ratio: ratio(of(&sim, |r| r.success_rate), of(&task, |r| r.success_rate)),
                 sim,
                 task,
-                success_ratio,
             }
         })
         .collect();
@@ -591,31 +605,36 @@ impl Report {
             sm.as_deref().unwrap_or("--"),
             tm.as_deref().unwrap_or("--")
         );
+        // The paper's columns (solution found and feasible, each with its task/sim ratio),
+        // then the success rates it leaves out.
         let _ = writeln!(
             s,
-            "| family | chains (sim / task) | sim found | sim success | sim feasible | task found | task success | task feasible | task/sim success |"
+            "| chain contains | chains (sim / task) | sim found | task found | found ratio | sim feasible | task feasible | feasible ratio | sim success | task success | success ratio |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-        let cell = |r: &Option<Rates>| match r {
-            Some(r) => format!(
-                "{} | {} | {}",
-                pct(r.solution_found),
-                opt(r.success_rate, pct),
-                opt(r.feasible, pct)
-            ),
-            None => "-- | -- | --".into(),
-        };
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
         for r in &self.table2 {
             let n = |x: &Option<Rates>| x.as_ref().map_or(0, |x| x.chains);
+            let rate =
+                |x: &Option<Rates>, f: fn(&Rates) -> Option<f64>| opt(x.as_ref().and_then(f), pct);
+            let found = |r: &Rates| Some(r.solution_found);
+            let feasible = |r: &Rates| r.feasible;
+            let success = |r: &Rates| r.success_rate;
+            let x = |v: Option<f64>| opt(v, |x| format!("{x:.2}"));
             let _ = writeln!(
                 s,
-                "| {} | {} / {} | {} | {} | {} |",
+                "| {} | {} / {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.family,
                 n(&r.sim),
                 n(&r.task),
-                cell(&r.sim),
-                cell(&r.task),
-                opt(r.success_ratio, |x| format!("{x:.2}")),
+                rate(&r.sim, found),
+                rate(&r.task, found),
+                x(r.found_ratio),
+                rate(&r.sim, feasible),
+                rate(&r.task, feasible),
+                x(r.feasible_ratio),
+                rate(&r.sim, success),
+                rate(&r.task, success),
+                x(r.success_ratio),
             );
         }
         if !self.progress.is_empty() {
@@ -995,6 +1014,55 @@ mod tests {
         assert!(
             rep.markdown()
                 .contains("| cem-task | 1 | 1 | 0% | -- | -- | 0% |")
+        );
+    }
+
+    #[test]
+    fn table2_gives_the_papers_ratios_by_family_and_overall() {
+        let on =
+            |method: &str, chain: usize, tasks: &str, found: bool, successes: usize| EvalRecord {
+                chain: tasks.into(),
+                ..rec(method, chain, Some(found), successes)
+            };
+        // Chain 0 has a drawer task and a button, chain 1 a block and a button.
+        let (a, b) = ("open_drawer,push_red", "rotate_left,push_blue");
+        let recs = vec![
+            on("belt-sim:tdc64", 0, a, true, 2),
+            on("belt-sim:tdc64", 1, b, true, 0),
+            on("belt-task:tdc64", 0, a, true, 9),
+            on("belt-task:tdc64", 1, b, false, 0),
+        ];
+        let rep = report(&recs).unwrap();
+        let row = |f: &str| rep.table2.iter().find(|r| r.family == f).unwrap().clone();
+        // Overall: sim found 2/2 with 1 of 2 feasible; task found 1/2, feasible 1 of 1.
+        let all = row("overall");
+        assert_eq!(rep.table2[0].family, "overall");
+        assert_eq!(all.found_ratio, Some(0.5));
+        assert_eq!(all.feasible_ratio, Some(2.0));
+        assert_eq!(all.success_ratio, Some((9.0 / 9.0) / (2.0 / 18.0)));
+        // The drawer family holds chain 0 only: both found, both feasible.
+        let drawer = rep
+            .table2
+            .iter()
+            .find(|r| r.family.contains("drawer"))
+            .unwrap();
+        assert_eq!(drawer.sim.as_ref().unwrap().chains, 1);
+        assert_eq!(
+            (drawer.found_ratio, drawer.feasible_ratio),
+            (Some(1.0), Some(1.0))
+        );
+        // A family whose simulator plans are never feasible has no feasible ratio ("--").
+        let rotate = rep
+            .table2
+            .iter()
+            .find(|r| r.family.contains("rotate") && r.task.is_some())
+            .unwrap();
+        assert_eq!(rotate.found_ratio, Some(0.0));
+        assert_eq!(rotate.feasible_ratio, None);
+        let md = rep.markdown();
+        assert!(
+            md.contains("| overall | 2 / 2 | 100% | 50% | 0.50 | 50% | 100% | 2.00 |"),
+            "{md}"
         );
     }
 
