@@ -696,7 +696,8 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
 pub struct EvalArgs {
     /// Methods, comma-separated: belt-sim, belt-task, belt-action (each optionally
     /// `:tdc<d>`, `:oracle<d>`, `:l2`, `:uniform`, then `+progress`, `+draws<n>`, `+aim<n>`, `+compose`, `+shortcut`, `+replan<r>`, `+hold<h>`), cem-sim,
-    /// cem-task (optionally `+hold<h>`), lmp, chain-lmp. The default is every row of the
+    /// cem-task (optionally `+progress`: refit to the sequences that did the most chain tasks,
+    /// not only the successful ones, and `+hold<h>`), lmp, chain-lmp. The default is every row of the
     /// paper's Table 1.
     #[arg(
         long,

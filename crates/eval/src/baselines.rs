@@ -264,6 +264,9 @@ pub struct CemConfig {
     /// Floor on the refit standard deviations (normalised units), so the search keeps
     /// exploring.
     pub min_std: f32,
+    /// Which sequences the distribution is refit to.
+    #[serde(default)]
+    pub refit: CemRefit,
     /// Seed.
     pub seed: u64,
 }
@@ -279,9 +282,25 @@ impl CemConfig {
             elites: (population / 10).max(2),
             durations: vec![32, 64, 96],
             min_std: 0.05,
+            refit: CemRefit::Successful,
             seed,
         }
     }
+}
+
+/// Which sequences of an iteration [`cem`] refits its distribution to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CemRefit {
+    /// The paper's: every sequence that completes the chain (as the propagator predicts it);
+    /// after an iteration with none the distribution stays as it was, so until a first success
+    /// CEM draws as its first iteration does.
+    #[default]
+    Successful,
+    /// The [`CemConfig::elites`] sequences with the most chain tasks done, then the lowest
+    /// cost: the chain detector's partial progress, which the paper's binary success check
+    /// does not give, steers the search before any sequence succeeds.
+    Progress,
 }
 
 /// The outcome of [`cem`]: the best sequence found and its bookkeeping.
@@ -324,8 +343,8 @@ struct Candidate {
 ///
 /// Iteration 0 draws each stage's goal from the goal bank (the same samples as BELT) and its
 /// latent noise from N(0, I); later iterations draw from per-stage diagonal Gaussians (goal in
-/// units of the bank's spread, latent noise) and duration categoricals refit to the elites
-/// (most chain tasks done, then lowest cost).
+/// units of the bank's spread, latent noise) and duration categoricals refit to the sequences
+/// [`CemConfig::refit`] names: by default the successful ones, as the paper says.
 pub fn cem(
     problem: &ChainProblem,
     policy: &Policy,
@@ -392,12 +411,18 @@ pub fn cem(
         }) {
             best = Some(pop[0].clone());
         }
-        let elites = &pop[..cfg.elites.min(pop.len())];
-        dists = Some(
-            (0..stages)
-                .map(|s| refit(elites, s, &bank_std, cfg))
-                .collect(),
-        );
+        // `pop` is sorted by tasks done, so the successful sequences come first.
+        let elites = match cfg.refit {
+            CemRefit::Successful => &pop[..pop.iter().take_while(|c| c.done >= stages).count()],
+            CemRefit::Progress => &pop[..cfg.elites.min(pop.len())],
+        };
+        if !elites.is_empty() {
+            dists = Some(
+                (0..stages)
+                    .map(|s| refit(elites, s, &bank_std, cfg))
+                    .collect(),
+            );
+        }
     }
     let best = best.ok_or(EvalError::Parameter {
         name: "cem",

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::baselines::{CemConfig, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
+use crate::baselines::{CemConfig, CemRefit, GoalRunConfig, cem, chain_lmp, single_goal_lmp};
 use crate::planning::{
     ChainProblem, EdgeCounts, ModelKind, Models, PlanSettings, Replanner, TreeShape, execute,
     execute_replanning, plan_chain,
@@ -67,6 +67,11 @@ pub enum Method {
     Cem {
         /// Propagator.
         model: ModelKind,
+        /// Refit to the sequences that complete the most chain tasks
+        /// ([`CemRefit::Progress`], name suffix `+progress`) instead of the paper's successful
+        /// sequences only.
+        #[serde(default)]
+        progress: bool,
         /// As BELT's `hold` (name suffix `+hold<h>` when above 1).
         #[serde(default = "one")]
         hold: u32,
@@ -100,14 +105,14 @@ impl Method {
     /// [`PlannerConfig::progress_first`], `+draws<n>`, its [`PlannerConfig::goal_draws`],
     /// `+aim<n>`, its [`PlannerConfig::aim_draws`], `+replan<r>`, replans per execution,
     /// `+compose`, [`PlanSettings::compose`], `+shortcut`, [`PlanSettings::shortcut`], and
-    /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+hold<h>`), `lmp`,
-    /// `chain-lmp`.
+    /// `+hold<h>`, the execution's hold), `cem-sim`, `cem-task` (optionally `+progress`,
+    /// [`CemRefit::Progress`], and `+hold<h>`), `lmp`, `chain-lmp`.
     pub fn parse(s: &str, default_cutoff: f64) -> Result<Self> {
         let bad = || EvalError::Parameter {
             name: "method",
             value: s.to_string(),
             accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:oracle<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+replan<r>][+hold<h>], \
-                       cem-sim|cem-task[+hold<h>], lmp, chain-lmp[+hold<h>] (n, h, r >= 1)",
+                       cem-sim|cem-task[+progress][+hold<h>], lmp, chain-lmp[+hold<h>] (n, h, r >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
@@ -122,10 +127,11 @@ impl Method {
         };
         for suffix in parts {
             let belt = body.starts_with("belt-");
-            if !belt && !body.starts_with("cem-") && body != "chain-lmp" {
+            let cem = body.starts_with("cem-");
+            if !belt && !cem && body != "chain-lmp" {
                 return Err(bad());
             }
-            if suffix == "progress" && belt && !progress_first {
+            if suffix == "progress" && (belt || cem) && !progress_first {
                 progress_first = true;
             } else if suffix == "compose" && belt && !compose {
                 compose = true;
@@ -186,6 +192,7 @@ impl Method {
                 } else if let (Some(m), None) = (head.strip_prefix("cem-"), sel) {
                     Ok(Self::Cem {
                         model: ModelKind::parse(m).map_err(|_| bad())?,
+                        progress: progress_first,
                         hold,
                     })
                 } else {
@@ -239,12 +246,24 @@ impl Method {
                     hold_suffix(*hold)
                 )
             }
-            Self::Cem { model, hold } => format!("cem-{}{}", model.name(), hold_suffix(*hold)),
+            Self::Cem {
+                model,
+                progress,
+                hold,
+            } => format!(
+                "cem-{}{}{}",
+                model.name(),
+                if *progress { "+progress" } else { "" },
+                hold_suffix(*hold)
+            ),
             Self::Lmp => "lmp".into(),
             Self::ChainLmp { hold } => format!("chain-lmp{}", hold_suffix(*hold)),
         }
     }
 }
+
+/// The [`run_settings`] field naming what CEM without `+progress` refits to.
+const CEM_REFIT: &str = "cem_refit";
 
 /// Settings shared by every method of one evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -467,11 +486,21 @@ pub fn run_one(
                 rec.successes = v.iter().filter(|&&b| b).count();
             }
         }
-        Method::Cem { model, hold } => {
+        Method::Cem {
+            model,
+            progress,
+            hold,
+        } => {
             let t0 = std::time::Instant::now();
             let mut prop = models.propagator(model)?;
-            let ccfg =
-                CemConfig::with_budget(cfg.planner.samples, tasks.len(), cfg.cem_iterations, seed);
+            let ccfg = CemConfig {
+                refit: if progress {
+                    CemRefit::Progress
+                } else {
+                    CemRefit::Successful
+                },
+                ..CemConfig::with_budget(cfg.planner.samples, tasks.len(), cfg.cem_iterations, seed)
+            };
             let out = cem(&problem, policy, &models.goals, prop.as_mut(), &ccfg)?;
             rec.plan_seconds = Some(t0.elapsed().as_secs_f64());
             rec.solution_found = Some(out.solved);
@@ -530,6 +559,9 @@ pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
         "seed": cfg.seed,
         "replays": cfg.replays,
         "cem_iterations": cfg.cem_iterations,
+        // What a CEM method without `+progress` refits to (records before it was the paper's
+        // rule lack the field; see `check_resumable`).
+        "cem_refit": CemRefit::Successful,
         "planner": cfg.planner,
         "goal_run": cfg.goal_run,
         "tdc": models.tdc.as_ref().map(|t| t.config().weights_hash.clone()),
@@ -679,6 +711,29 @@ fn check_resumable(
                 .join(", ")
         )));
     }
+    // CEM without `+progress` refit to the sequences with most tasks done until records named
+    // its rule; it now refits to successful sequences only, as the paper does.
+    let old_cem = records.iter().find(|r| {
+        let plain = matches!(
+            Method::parse(&r.method, 64.0),
+            Ok(Method::Cem {
+                progress: false,
+                ..
+            })
+        );
+        plain
+            && r.settings
+                .as_ref()
+                .is_none_or(|s| s.get(CEM_REFIT).is_none())
+    });
+    if let Some(r) = old_cem {
+        return Err(refuse(format!(
+            "its {m} records were written when {m} refit to the sequences that did the most \
+             chain tasks (now {m}+progress); {m} now refits to successful sequences only, as \
+             the paper does",
+            m = r.method
+        )));
+    }
     let want = run_settings(models, cfg);
     let mut unchecked = Unchecked::default();
     for r in records {
@@ -694,7 +749,9 @@ fn check_resumable(
                     .as_object()
                     .into_iter()
                     .flatten()
-                    .filter(|(k, v)| !v.is_null() && have.get(k.as_str()).is_none())
+                    .filter(|(k, v)| {
+                        !v.is_null() && have.get(k.as_str()).is_none() && *k != CEM_REFIT
+                    })
                     .map(|(k, _)| k.clone())
                     .collect();
                 unchecked.partly += usize::from(!absent.is_empty());

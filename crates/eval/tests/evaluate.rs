@@ -6,11 +6,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use belt_core::{PlannerConfig, SelectorKind, SuccessDetector};
-use belt_eval::baselines::{CemConfig, cem, scripted_goals};
+use belt_eval::baselines::{CemConfig, CemRefit, cem, scripted_goals};
 use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
-    ChainProblem, GoalBank, ModelKind, Models, PgTask, PlanEdge, PlanSettings, Replanner,
+    ChainProblem, GoalBank, ModelKind, Models, PgState, PgTask, PlanEdge, PlanSettings, Replanner,
     SimPropagator, aims_at_next_task, execute, execute_replanning, execute_traced, plan_chain,
 };
 use belt_eval::report::report;
@@ -124,6 +124,64 @@ fn scripted_goals_complete_the_chain_and_cem_spends_its_budget() {
     assert_eq!(out.edges_rolled, 16);
     assert_eq!(out.edges.len(), 2);
     assert!(out.tasks_done <= 2);
+}
+
+/// A propagator whose edge ends at its task's goal (`jump`) or where it started, and which
+/// records every goal it is given, in order.
+struct Recording {
+    jump: bool,
+    goals: Vec<Vec<f32>>,
+}
+
+impl belt_core::Propagator<PgState, PgTask> for Recording {
+    fn propagate(
+        &mut self,
+        from: &PgState,
+        task: &PgTask,
+        _steps: u32,
+        _rng: &mut belt_core::PlanRng,
+    ) -> Result<belt_core::Edge<PgState>, belt_core::BoxError> {
+        self.goals.push(task.goal.clone());
+        let end = if self.jump {
+            PgState::from_f32(&task.goal)?
+        } else {
+            from.clone()
+        };
+        Ok(belt_core::Edge::end_only(end))
+    }
+}
+
+#[test]
+fn cem_refits_to_successful_sequences_by_default_and_to_progress_on_request() {
+    let m = models();
+    let problem = ChainProblem::new(vec![Task::OpenDrawer], 1).unwrap();
+    let in_bank = |g: &Vec<f32>| m.goals.goals.contains(g);
+    let run = |jump: bool, refit: CemRefit| {
+        let mut prop = Recording {
+            jump,
+            goals: Vec::new(),
+        };
+        let cfg = CemConfig {
+            refit,
+            ..CemConfig::with_budget(300, 1, 3, 7)
+        };
+        let out = cem(&problem, &m.policy, &m.goals, &mut prop, &cfg).unwrap();
+        assert_eq!(prop.goals.len(), 300);
+        let (first, later) = prop.goals.split_at(100);
+        assert!(first.iter().all(in_bank), "iteration 0 draws from the bank");
+        (out, later.iter().filter(|g| in_bank(g)).count())
+    };
+    // No sequence succeeds: the paper's rule has nothing to refit to and keeps drawing from
+    // the bank; the progress rule refits to its elites anyway and draws around them.
+    let (out, from_bank) = run(false, CemRefit::Successful);
+    assert!(!out.solved);
+    assert_eq!(from_bank, 200);
+    let (_, from_bank) = run(false, CemRefit::Progress);
+    assert_eq!(from_bank, 0);
+    // Edges that reach their goals: goals with the drawer open succeed, and both rules refit.
+    let (out, from_bank) = run(true, CemRefit::Successful);
+    assert!(out.solved);
+    assert_eq!(from_bank, 0);
 }
 
 #[test]
@@ -281,6 +339,8 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-task:oracle32+progress",
         "belt-task:tdc64+progress+aim100+compose+replan4+hold16",
         "cem-task+hold2",
+        "cem-task+progress",
+        "cem-sim+progress+hold2",
         "chain-lmp+hold3",
         "cem-sim",
         "cem-task",
@@ -301,7 +361,7 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
         "belt-sim:tdcx",
         "belt-sim:oracle",
         "cem-task:oracle64",
-        "cem-task+progress",
+        "cem-task+progress+progress",
         "belt-task+progress:l2",
         "belt-task+draws0",
         "belt-task+draws",
@@ -328,6 +388,54 @@ fn method_names_round_trip_and_bad_ones_are_refused() {
     }
 }
 
+/// A small evaluation: the small planner, `replays` executions per plan, seed 4.
+fn small_eval(replays: usize) -> EvalConfig {
+    EvalConfig {
+        planner: small_planner(),
+        replays,
+        seed: 4,
+        ..EvalConfig::default()
+    }
+}
+
+/// A results file's lines with `field` removed from every record's settings, as records
+/// written before the field was recorded have them.
+fn without_setting(text: &str, field: &str) -> String {
+    text.lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let settings = v["settings"].as_object_mut().unwrap();
+            settings.remove(field).expect("records carry the field");
+            format!("{v}\n")
+        })
+        .collect()
+}
+
+#[test]
+fn cem_records_from_before_the_papers_refit_rule_are_not_resumed_into() {
+    let m = models();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = small_eval(1);
+    let chains = select_chains(4, Some(1), 4);
+    for (name, refused) in [("cem-sim", true), ("cem-sim+progress", false)] {
+        let out = dir.path().join(format!("{name}.jsonl"));
+        let methods = [Method::parse(name, 64.0).unwrap()];
+        run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+        let text = std::fs::read_to_string(&out).unwrap();
+        std::fs::write(&out, without_setting(&text, "cem_refit")).unwrap();
+        let rerun = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {});
+        if refused {
+            // Written when plain CEM refit to its best partial sequences: that is now
+            // `+progress`, and the rerun says so.
+            let e = rerun.unwrap_err().to_string();
+            assert!(e.contains("now cem-sim+progress"), "{e}");
+        } else {
+            let s = rerun.unwrap();
+            assert_eq!((s.skipped, s.ran, s.partly_checked), (1, 0, 0));
+        }
+    }
+}
+
 #[test]
 fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let m = models();
@@ -337,12 +445,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         Method::parse("belt-sim:l2", 64.0).unwrap(),
         Method::parse("chain-lmp", 64.0).unwrap(),
     ];
-    let cfg = EvalConfig {
-        planner: small_planner(),
-        replays: 2,
-        seed: 4,
-        ..EvalConfig::default()
-    };
+    let cfg = small_eval(2);
     let chains = select_chains(4, Some(3), 4);
     // First run: two of the three chains, then a kill in the middle of writing a line.
     run_eval(&methods, &chains[..2], (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
@@ -412,19 +515,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     // Records whose settings lack a field this run records (written before it was recorded)
     // are checked on the rest, and counted with the fields they lack.
     let partial = dir.path().join("partial.jsonl");
-    let old: String = text
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v["settings"]
-                .as_object_mut()
-                .unwrap()
-                .remove("goals_hash")
-                .unwrap();
-            format!("{v}\n")
-        })
-        .collect();
-    std::fs::write(&partial, &old).unwrap();
+    std::fs::write(&partial, without_setting(&text, "goals_hash")).unwrap();
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &partial, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.unchecked, s.partly_checked), (6, 0, 6));
     assert_eq!(s.unrecorded, ["goals_hash"]);
