@@ -214,6 +214,20 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
     Ok(cfg)
 }
 
+/// For a run starting afresh: refuses a final-model folder `dir` that already holds files
+/// (a finished run's model whose checkpoints are gone, or a model copied there), which the run
+/// would otherwise replace without a word.
+pub fn refuse_finished_model(dir: &Path, what: &'static str) -> Result<()> {
+    let holds_files = std::fs::read_dir(dir).is_ok_and(|mut e| e.next().is_some());
+    if holds_files || dir.is_file() {
+        return Err(LearnError::FinishedModel {
+            dir: dir.to_path_buf(),
+            what,
+        });
+    }
+    Ok(())
+}
+
 /// Writes `value` as pretty-printed JSON to `path`.
 fn write_pretty_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let json = serde_json::to_string_pretty(value).map_err(|source| LearnError::Json {

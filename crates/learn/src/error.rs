@@ -174,6 +174,19 @@ pub enum LearnError {
         /// The checkpoint's value.
         actual: String,
     },
+    /// A run starting afresh (no checkpoints to resume) would replace a finished model.
+    #[error(
+        "{} already holds a trained {what}, and no checkpoints beside it to resume; training \
+         afresh would replace it: give a new or empty --out, or remove {} first",
+        dir.display(),
+        dir.display()
+    )]
+    FinishedModel {
+        /// The final model's folder.
+        dir: PathBuf,
+        /// What the folder holds ("policy", "TDC", ...).
+        what: &'static str,
+    },
     /// A safetensors file is truncated, corrupt or lacks a tensor.
     #[error("corrupt or incomplete checkpoint file {path}: {reason}")]
     CorruptCheckpoint {

@@ -275,12 +275,23 @@ fn resumed_run_equals_uninterrupted_run() {
     assert_eq!(again.final_val_rmse, rest.final_val_rmse);
     assert_eq!(weights(&again.model_dir, k), weights(&rest.model_dir, k));
     // Another configuration in the same folder is refused, naming the field.
-    let other = DynamicsConfig { lr: 1e-4, ..c };
+    let other = DynamicsConfig {
+        lr: 1e-4,
+        ..c.clone()
+    };
     let e = train_task_model(&other, &d, &tmp.path().join("b"), go()).unwrap_err();
     assert!(
         matches!(&e, LearnError::ResumeMismatch { field, .. } if field.contains("task model")),
         "{e}"
     );
+    // With the checkpoints gone, starting afresh would replace the finished model: refused.
+    std::fs::remove_dir_all(tmp.path().join("b/checkpoints")).unwrap();
+    let e = train_task_model(&c, &d, &tmp.path().join("b"), go()).unwrap_err();
+    assert!(
+        e.to_string().contains("already holds a trained task model"),
+        "{e}"
+    );
+    assert_eq!(weights(&again.model_dir, k), weights(&rest.model_dir, k));
 }
 
 #[test]

@@ -162,6 +162,18 @@ fn resumed_run_equals_uninterrupted_run() {
         "{e}"
     );
     assert!(e.to_string().contains("lr: 0.003 there, 0.0001 now"), "{e}");
+
+    // With its checkpoints gone, a fresh run into the folder would replace the finished TDC:
+    // refused, naming the folder, and the model left as it was.
+    let before = weights(&rest.tdc_dir);
+    std::fs::remove_dir_all(tmp.path().join("b/checkpoints")).unwrap();
+    let e = train_tdc(&c, &[d.as_path()], &tmp.path().join("b"), |_| {
+        ControlFlow::Continue(())
+    })
+    .unwrap_err();
+    assert!(matches!(&e, LearnError::FinishedModel { .. }), "{e}");
+    assert!(e.to_string().contains("already holds a trained TDC"), "{e}");
+    assert_eq!(weights(&rest.tdc_dir), before);
 }
 
 #[test]

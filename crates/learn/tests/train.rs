@@ -343,6 +343,14 @@ fn same_seed_same_bytes_and_resume_matches_uninterrupted() {
         text.contains("network dims differs (hidden: 64 there, 48 now)"),
         "{text}"
     );
+    // With the checkpoints gone, starting afresh would replace the finished policy: refused.
+    std::fs::remove_dir_all(c_dir.join("checkpoints")).unwrap();
+    let e = train_on_data(&cfg, &data, &c_dir, go()).unwrap_err();
+    assert!(
+        e.to_string().contains("already holds a trained policy"),
+        "{e}"
+    );
+    assert!(wa == std::fs::read(third.policy_dir.join(WEIGHTS_FILE)).unwrap());
 }
 
 #[test]
