@@ -501,8 +501,25 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             args.plan.display()
         )
     })?;
+    if let Err(why) = plan.check() {
+        bail!(
+            "{} is not a plan `belt execute` can run: {why}; give a plan written by `belt plan --out`",
+            args.plan.display()
+        );
+    }
     if args.replays == 0 {
         bail!("--replays 0 runs nothing; give at least 1");
+    }
+    let longest = plan.edges.iter().map(|e| e.steps).max().unwrap_or(1);
+    let max = belt_core::MAX_DURATION;
+    if u64::from(args.hold) * u64::from(longest) > u64::from(max) {
+        bail!(
+            "--hold {} would run the plan's {longest}-step edge for up to {} steps; an edge runs \
+             at most {max}: give --hold {} or less (1, the paper's: each edge its planned duration)",
+            args.hold,
+            u64::from(args.hold) * u64::from(longest),
+            (max / longest).max(1)
+        );
     }
     if args.every == 0 {
         bail!("--every 0 is not a frame interval; give at least 1");

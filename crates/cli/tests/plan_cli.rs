@@ -206,6 +206,64 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     let out = belt(&["execute", l, "--replays", "1"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stderr(&out).contains("note:"), "{}", stderr(&out));
+    // A plan file that parses but does not hold together is refused before anything runs,
+    // naming what is wrong (an empty chain once counted as an executed success).
+    let edited = tmp.path().join("edited.json");
+    let refused = |edit: &dyn Fn(&mut serde_json::Value), why: &str| {
+        let mut v = plan_v.clone();
+        edit(&mut v);
+        std::fs::write(&edited, v.to_string()).unwrap();
+        let out = belt(&["execute", edited.to_str().unwrap(), "--replays", "1"]);
+        assert_eq!(out.status.code(), Some(1), "{why}");
+        let err = stderr(&out);
+        assert!(
+            err.contains("is not a plan `belt execute` can run") && err.contains(why),
+            "{err}"
+        );
+    };
+    refused(
+        &|v| v["problem"]["tasks"] = serde_json::json!([]),
+        "no tasks",
+    );
+    let out = belt(&["execute", p, "--replays", "1", "--hold", "1000000"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("an edge runs at most"),
+        "{}",
+        stderr(&out)
+    );
+    refused(
+        &|v| v["problem"]["tasks"] = serde_json::json!(["open_drawer", "open_drawer"]),
+        "cannot run from its start",
+    );
+    refused(
+        &|v| v["edges"][0]["steps"] = 0.into(),
+        "edge 0 runs 0 steps",
+    );
+    refused(
+        &|v| v["edges"][0]["steps"] = 1_000_000_000.into(),
+        "an edge runs 1 to",
+    );
+    refused(
+        &|v| v["settings"]["planner"]["durations"] = serde_json::json!([0]),
+        "planner settings are invalid",
+    );
+    refused(
+        &|v| {
+            v["solved"] = true.into();
+            v["edges"] = serde_json::json!([]);
+            v["states"] = serde_json::json!([v["states"][0].clone()]);
+        },
+        "marked solved but has no edges",
+    );
+    refused(
+        &|v| v["states"] = serde_json::json!([v["states"][0].clone()]),
+        "predicted states for",
+    );
+    refused(
+        &|v| v["states"][1] = serde_json::json!([0.0, 1.0, 2.0]),
+        "predicted state 1 has 3 entries",
+    );
 
     let res = tmp.path().join("r.jsonl");
     let r = res.to_str().unwrap();

@@ -726,6 +726,75 @@ pub struct PlanOutput {
     pub models: ModelHashes,
 }
 
+impl PlanOutput {
+    /// Checks what a plan read from a file must hold for an execution to mean anything, and
+    /// says what does not: a chain its start admits (non-empty, every task able to run in
+    /// turn), valid planner settings, edges of 1 to [`belt_core::MAX_DURATION`] steps with
+    /// goals of the layout's size, a solved plan with edges, its predicted states (one per
+    /// node of the path, each of the layout's size) and at most the chain's tasks done.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let tasks = &self.problem.tasks;
+        if tasks.is_empty() {
+            return Err("its chain has no tasks".into());
+        }
+        if let Err(e) = symbolic::validate_chain(tasks, &self.problem.start) {
+            return Err(format!(
+                "its chain {} cannot run from its start {}: {e}",
+                self.problem.name(),
+                self.problem.start
+            ));
+        }
+        self.settings
+            .planner
+            .validate()
+            .map_err(|e| format!("its planner settings are invalid: {e}"))?;
+        let max = belt_core::MAX_DURATION;
+        for (k, e) in self.edges.iter().enumerate() {
+            if e.steps == 0 || e.steps > max {
+                return Err(format!(
+                    "edge {k} runs {} steps; an edge runs 1 to {max}",
+                    e.steps
+                ));
+            }
+            if e.task.goal.len() != OBS_DIM {
+                return Err(format!(
+                    "edge {k}'s goal has {} entries; the layout has {OBS_DIM}",
+                    e.task.goal.len()
+                ));
+            }
+        }
+        if self.solved && self.edges.is_empty() {
+            return Err("it is marked solved but has no edges".into());
+        }
+        if self.states.len() != self.edges.len() + 1 {
+            return Err(format!(
+                "it has {} predicted states for {} edges; a path has one more state than edges",
+                self.states.len(),
+                self.edges.len()
+            ));
+        }
+        if let Some((k, x)) = self
+            .states
+            .iter()
+            .enumerate()
+            .find(|(_, x)| x.len() != OBS_DIM)
+        {
+            return Err(format!(
+                "its predicted state {k} has {} entries; the layout has {OBS_DIM}",
+                x.len()
+            ));
+        }
+        if self.tasks_done > tasks.len() {
+            return Err(format!(
+                "it says {} tasks done of a chain of {}",
+                self.tasks_done,
+                tasks.len()
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The hashes of the models a plan uses beside its policy (`None`: not used, or not known).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ModelHashes {
