@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use belt_core::{PlannerConfig, SelectorKind};
-use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
+use belt_eval::evaluate::{EvalConfig, Method, read_records_noting, run_eval, select_chains};
 use belt_eval::layout::{layout_info, load_policy};
 use belt_eval::planning::{
     ChainProblem, GoalBank, ModelHashes, ModelKind, Models, PlanOutput, PlanSettings, Replanner,
@@ -493,7 +493,7 @@ pub struct ExecuteArgs {
 
 /// Run `belt execute`.
 pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&args.plan)
+    let text = belt_eval::read_input(&args.plan)
         .with_context(|| format!("reading the plan {}", args.plan.display()))?;
     let plan: PlanOutput = serde_json::from_str(&text).with_context(|| {
         format!(
@@ -903,7 +903,10 @@ pub struct ReportArgs {
 
 /// Run `belt report`.
 pub fn report_cmd(args: &ReportArgs) -> Result<()> {
-    let records = read_records(&args.results)?;
+    let (records, notes) = read_records_noting(&args.results)?;
+    for note in notes {
+        eprintln!("note: {note}");
+    }
     if records.is_empty() {
         bail!("no records in the result files; run `belt eval` first");
     }

@@ -126,3 +126,23 @@ pub enum EvalError {
 
 /// Result alias.
 pub type Result<T> = std::result::Result<T, EvalError>;
+
+/// Reads a whole input file as text. Anything but a regular file (a folder, a device such as
+/// `/dev/zero`, a pipe) is refused first: read to its end, a device never ends.
+pub fn read_input(path: &std::path::Path) -> Result<String> {
+    let io = |source| EvalError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if !std::fs::metadata(path).map_err(io)?.is_file() {
+        return Err(EvalError::Format {
+            path: path.to_path_buf(),
+            reason: "it is not a regular file (a folder, device or pipe); give a file".into(),
+        });
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
+    String::from_utf8(bytes).map_err(|e| EvalError::Format {
+        path: path.to_path_buf(),
+        reason: format!("it is not UTF-8 text ({e})"),
+    })
+}

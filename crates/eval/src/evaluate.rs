@@ -262,6 +262,22 @@ impl Method {
     }
 }
 
+/// Whether `r` is a CEM record without `+progress` written when plain CEM refit to the
+/// sequences that did the most chain tasks (before records named its rule, [`CEM_REFIT`]).
+fn refit_to_progress_as_plain_cem(r: &EvalRecord) -> bool {
+    let plain = matches!(
+        Method::parse(&r.method, 64.0),
+        Ok(Method::Cem {
+            progress: false,
+            ..
+        })
+    );
+    plain
+        && r.settings
+            .as_ref()
+            .is_none_or(|s| s.get(CEM_REFIT).is_none())
+}
+
 /// The [`run_settings`] field naming what CEM without `+progress` refits to.
 const CEM_REFIT: &str = "cem_refit";
 
@@ -534,15 +550,89 @@ pub fn run_one(
 
 /// Reads the records of one or more JSONL files (shards merge by concatenation). A partly
 /// written last line (the start of a record a killed run left) is ignored; any other
-/// malformed line is an error.
+/// malformed line is an error, and so are records of other runs side by side (another
+/// policy, or other settings: [`read_records_noting`]).
 pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
-    let mut out = Vec::new();
+    Ok(read_records_noting(paths)?.0)
+}
+
+/// [`read_records`], with notes on what it passed over: a partly written last line, a file a
+/// `belt eval` is still writing (its lock is held).
+pub fn read_records_noting(paths: &[impl AsRef<Path>]) -> Result<(Vec<EvalRecord>, Vec<String>)> {
+    let mut out: Vec<EvalRecord> = Vec::new();
+    let mut notes = Vec::new();
+    // The first record that names its policy, and the first that carries settings, with
+    // their files: every other record must agree with them.
+    let mut policy: Option<(String, &Path)> = None;
+    let mut settings: Option<(serde_json::Value, &Path)> = None;
     for p in paths {
         let p = p.as_ref();
-        let (records, _) = read_results(p, "")?;
+        let (records, last) = read_results(p, "")?;
+        if let LastLine::Torn { keep } = last {
+            notes.push(format!(
+                "{}: a partly written last line was left out (after byte {keep})",
+                p.display()
+            ));
+        }
+        if ResultsLock::held(p) {
+            notes.push(format!(
+                "{}: a `belt eval` is still writing it (its lock is held); the report has what \
+                 was written so far",
+                p.display()
+            ));
+        }
+        let old_cem = records
+            .iter()
+            .filter(|r| refit_to_progress_as_plain_cem(r))
+            .count();
+        if old_cem > 0 {
+            notes.push(format!(
+                "{}: {old_cem} of its CEM records were made when CEM without +progress refit \
+                 to the sequences that did the most chain tasks (what +progress does now), not \
+                 to the successful ones",
+                p.display()
+            ));
+        }
+        let other_run = |reason: String| EvalError::OtherRun {
+            path: p.to_path_buf(),
+            reason: format!("{reason}; report one run's results at a time"),
+        };
+        for r in &records {
+            if let Some(have) = &r.policy {
+                match &policy {
+                    None => policy = Some((have.clone(), p)),
+                    Some((first, from)) if first != have => {
+                        return Err(other_run(format!(
+                            "its {} record on chain {} comes from the policy of weights hash \
+                             {have}, and {}'s from {first}",
+                            r.method,
+                            r.chain_index,
+                            from.display()
+                        )));
+                    }
+                    Some(_) => {}
+                }
+            }
+            if let Some(have) = &r.settings {
+                match &settings {
+                    None => settings = Some((have.clone(), p)),
+                    Some((first, from)) => {
+                        if let Some(which) = settings_differ(first, have) {
+                            return Err(other_run(format!(
+                                "its {} record on chain {} was made with other settings than \
+                                 {}'s ({which}, the second value this file's)",
+                                r.method,
+                                r.chain_index,
+                                from.display()
+                            )));
+                        }
+                    }
+                }
+            }
+        }
         out.extend(records);
     }
-    Ok(out)
+    Ok((out, notes))
 }
 
 /// The settings a record is made with, beyond its method and chain: a rerun into the same
@@ -592,6 +682,23 @@ enum LastLine {
     Torn { keep: usize },
 }
 
+/// What makes a parsed record one that `belt eval` cannot have written, if anything: a method
+/// it does not know, a chain that is not `length` known tasks, more successes than executions.
+fn record_problem(r: &EvalRecord) -> Option<String> {
+    if let Err(e) = Method::parse(&r.method, 64.0) {
+        return Some(e.to_string());
+    }
+    let tasks: Vec<_> = r.chain.split(',').map(str::parse::<Task>).collect();
+    if tasks.iter().any(|t| t.is_err()) || tasks.len() != r.length {
+        return Some(format!(
+            "chain {:?} is not {} task names",
+            r.chain, r.length
+        ));
+    }
+    (r.successes > r.replays)
+        .then(|| format!("{} successes of {} executions", r.successes, r.replays))
+}
+
 /// Parses the text of a results file: the records of its complete lines, and what its last
 /// line without a newline is. A complete line that is not a record, or a last line that is
 /// neither a record nor the start of one, is an error (`line N: why`).
@@ -608,12 +715,18 @@ fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine),
         }
         let r =
             serde_json::from_str::<EvalRecord>(line).map_err(|e| format!("line {}: {e}", i + 1))?;
+        if let Some(why) = record_problem(&r) {
+            return Err(format!("line {}: {why}", i + 1));
+        }
         records.push(r);
     }
     let last = &text[keep..];
     let last = if last.trim().is_empty() {
         LastLine::Complete
     } else if let Ok(r) = serde_json::from_str::<EvalRecord>(last) {
+        if let Some(why) = record_problem(&r) {
+            return Err(format!("line {}: {why}", text[..keep].lines().count() + 1));
+        }
         records.push(r);
         LastLine::NoNewline
     } else if starts_like_a_record(last.as_bytes())
@@ -642,18 +755,17 @@ fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
 /// Reads and parses the results file `path` ([`parse_results`]); a file that is not one (not
 /// UTF-8, or a line that is no record) is an error ending with `advice`.
 fn read_results(path: &Path, advice: &str) -> Result<(Vec<EvalRecord>, LastLine)> {
-    let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
     let not_results = |reason: String| EvalError::Format {
         path: path.to_path_buf(),
         reason: format!(
             "{reason}; it is not a results file of `belt eval` (one JSON record per line){advice}"
         ),
     };
-    let text = std::str::from_utf8(&bytes).map_err(|e| not_results(e.to_string()))?;
-    parse_results(text).map_err(not_results)
+    let text = match crate::read_input(path) {
+        Err(EvalError::Format { reason, .. }) => return Err(not_results(reason)),
+        other => other?,
+    };
+    parse_results(&text).map_err(not_results)
 }
 
 /// Mends the end of `path` as [`read_for_append`] found it; returns the bytes cut.
@@ -713,20 +825,7 @@ fn check_resumable(
     }
     // CEM without `+progress` refit to the sequences with most tasks done until records named
     // its rule; it now refits to successful sequences only, as the paper does.
-    let old_cem = records.iter().find(|r| {
-        let plain = matches!(
-            Method::parse(&r.method, 64.0),
-            Ok(Method::Cem {
-                progress: false,
-                ..
-            })
-        );
-        plain
-            && r.settings
-                .as_ref()
-                .is_none_or(|s| s.get(CEM_REFIT).is_none())
-    });
-    if let Some(r) = old_cem {
+    if let Some(r) = records.iter().find(|r| refit_to_progress_as_plain_cem(r)) {
         return Err(refuse(format!(
             "its {m} records were written when {m} refit to the sequences that did the most \
              chain tasks (now {m}+progress); {m} now refits to successful sequences only, as \
@@ -797,10 +896,32 @@ struct ResultsLock {
 }
 
 impl ResultsLock {
-    fn acquire(results: &Path) -> Result<Self> {
+    fn path_of(results: &Path) -> std::path::PathBuf {
         let mut name = results.as_os_str().to_owned();
         name.push(".lock");
-        let path = std::path::PathBuf::from(name);
+        std::path::PathBuf::from(name)
+    }
+
+    /// The lock's holder (its text) and whether that process is alive.
+    fn holder(path: &Path) -> (String, bool) {
+        let holder = std::fs::read_to_string(path).unwrap_or_default();
+        let pid = holder.trim().parse::<u32>().ok();
+        let proc = Path::new("/proc");
+        let alive = match pid {
+            Some(pid) if proc.is_dir() => proc.join(pid.to_string()).exists(),
+            _ => !proc.is_dir(),
+        };
+        (holder, alive)
+    }
+
+    /// Whether a live `belt eval` holds the lock of `results`.
+    fn held(results: &Path) -> bool {
+        let path = Self::path_of(results);
+        path.is_file() && Self::holder(&path).1
+    }
+
+    fn acquire(results: &Path) -> Result<Self> {
+        let path = Self::path_of(results);
         let io = |source| EvalError::Io {
             path: path.clone(),
             source,
@@ -812,13 +933,7 @@ impl ResultsLock {
                     return Ok(Self { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
-                    let pid = holder.trim().parse::<u32>().ok();
-                    let proc = Path::new("/proc");
-                    let alive = match pid {
-                        Some(pid) if proc.is_dir() => proc.join(pid.to_string()).exists(),
-                        _ => !proc.is_dir(),
-                    };
+                    let (holder, alive) = Self::holder(&path);
                     if alive {
                         return Err(EvalError::OtherRun {
                             path: results.to_path_buf(),

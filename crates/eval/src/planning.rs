@@ -303,10 +303,7 @@ impl GoalBank {
 
     /// Reads a bank written by [`GoalBank::save`], checking its layout.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| EvalError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::read_input(path)?;
         let bank: Self = serde_json::from_str(&text).map_err(|e| EvalError::Format {
             path: path.to_path_buf(),
             reason: e.to_string(),

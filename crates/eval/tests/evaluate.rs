@@ -7,7 +7,9 @@ use std::sync::Arc;
 
 use belt_core::{PlannerConfig, SelectorKind, SuccessDetector};
 use belt_eval::baselines::{CemConfig, CemRefit, cem, scripted_goals};
-use belt_eval::evaluate::{EvalConfig, Method, read_records, run_eval, select_chains};
+use belt_eval::evaluate::{
+    EvalConfig, Method, read_records, read_records_noting, run_eval, select_chains,
+};
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
     ChainProblem, GoalBank, ModelKind, Models, PgState, PgTask, PlanEdge, PlanSettings, Replanner,
@@ -429,6 +431,12 @@ fn cem_records_from_before_the_papers_refit_rule_are_not_resumed_into() {
             // `+progress`, and the rerun says so.
             let e = rerun.unwrap_err().to_string();
             assert!(e.contains("now cem-sim+progress"), "{e}");
+            // A report of them says so.
+            let (_, notes) = read_records_noting(&[&out]).unwrap();
+            assert!(
+                notes.len() == 1 && notes[0].contains("1 of its CEM records"),
+                "{notes:?}"
+            );
         } else {
             let s = rerun.unwrap();
             assert_eq!((s.skipped, s.ran, s.partly_checked), (1, 0, 0));
@@ -586,6 +594,36 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let mut want: Vec<usize> = chains.iter().map(|c| c.0).collect();
     want.sort();
     assert_eq!(idx, want);
+    // ... and say what they left out; files of other runs side by side are refused, and so
+    // is a record that no run writes (more successes than executions), or a device.
+    let (_, notes) = read_records_noting(&[&a, &torn_file]).unwrap();
+    assert!(
+        notes.len() == 1 && notes[0].contains("partly written last line"),
+        "{notes:?}"
+    );
+    let reseeded = dir.path().join("reseeded.jsonl");
+    std::fs::write(&reseeded, text.replace("\"seed\":4", "\"seed\":5")).unwrap();
+    let e = read_records(&[&out, &reseeded]).unwrap_err().to_string();
+    assert!(
+        e.contains("other settings") && e.contains("seed: 4 there, 5 now"),
+        "{e}"
+    );
+    let repolicied = dir.path().join("repolicied.jsonl");
+    let hash = m.policy.config().weights_hash.clone();
+    std::fs::write(&repolicied, text.replace(&hash, "0000000000000000")).unwrap();
+    let e = read_records(&[&out, &repolicied]).unwrap_err().to_string();
+    assert!(e.contains("policy of weights hash 0000000000000000"), "{e}");
+    let inflated = dir.path().join("inflated.jsonl");
+    let line = text.lines().next().unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
+    v["successes"] = 50.into();
+    std::fs::write(&inflated, format!("{v}\n")).unwrap();
+    let e = read_records(&[&inflated]).unwrap_err().to_string();
+    assert!(e.contains("line 1: 50 successes of 2 executions"), "{e}");
+    let e = read_records(&[std::path::Path::new("/dev/zero")])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a regular file"), "{e}");
     // BELT records carry their tree: node counts by tasks done over every node, the best
     // path's count among them, and the tree's shape; the oracle records neither.
     for r in &recs {
