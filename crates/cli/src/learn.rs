@@ -515,6 +515,11 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
 
 /// `belt policy trace`.
 fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bool) -> Result<()> {
+    crate::refuse_writing_over_inputs(
+        "--out",
+        out,
+        &[("the traced policy's folder", &bench.model)],
+    )?;
     let (policy, cfg) = bench.load()?;
     let mut tasks = match tasks {
         Some(spec) => crate::skills::parse_tasks(spec, "--tasks")?,

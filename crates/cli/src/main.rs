@@ -57,6 +57,68 @@ enum Command {
     Render(render::RenderArgs),
 }
 
+/// `path` made absolute through its existing part (the file itself may not exist yet).
+fn resolved(path: &std::path::Path) -> Option<std::path::PathBuf> {
+    if let Ok(p) = std::fs::canonicalize(path) {
+        return Some(p);
+    }
+    let parent = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    Some(std::fs::canonicalize(parent).ok()?.join(path.file_name()?))
+}
+
+/// Whether `a` and `b` are the same existing file (by device and inode on unix, so a hard
+/// link or another spelling of the path is caught too).
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
+        return false;
+    };
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        x.dev() == y.dev() && x.ino() == y.ino()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (x, y);
+        std::fs::canonicalize(a).ok() == std::fs::canonicalize(b).ok()
+    }
+}
+
+/// Refuses an output file `out` (given with `flag`) that is one of the run's inputs, or lies
+/// inside an input folder: writing it would replace what the run, or the next one, reads
+/// (a plan written over the goal samples, a trace over a policy's configuration). `inputs`
+/// are (what, path) pairs, e.g. ("the goal samples", models/goals.json).
+pub(crate) fn refuse_writing_over_inputs(
+    flag: &str,
+    out: &std::path::Path,
+    inputs: &[(&str, &std::path::Path)],
+) -> Result<()> {
+    let Some(target) = resolved(out) else {
+        return Ok(());
+    };
+    for (what, input) in inputs {
+        let Ok(i) = std::fs::canonicalize(input) else {
+            continue;
+        };
+        let place = if same_file(out, input) || target == i {
+            "is"
+        } else if i.is_dir() && target.starts_with(&i) {
+            "is inside"
+        } else {
+            continue;
+        };
+        anyhow::bail!(
+            "{flag} {} {place} {what} ({}), which this run reads; give {flag} another path",
+            out.display(),
+            input.display()
+        );
+    }
+    Ok(())
+}
+
 /// Creates the output folder `dir` (and its parents); a file in its place is named as such.
 pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
     if dir.is_file() {

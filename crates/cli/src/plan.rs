@@ -66,7 +66,24 @@ fn check_models_here(paths: &[(&str, &PathBuf, bool)]) -> Result<()> {
     Ok(())
 }
 
+/// [`crate::refuse_writing_over_inputs`] with owned paths.
+fn refuse_writing_over(out: &Path, flag: &str, inputs: &[(&str, PathBuf)]) -> Result<()> {
+    let inputs: Vec<(&str, &Path)> = inputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
+    crate::refuse_writing_over_inputs(flag, out, &inputs)
+}
+
 impl ModelArgs {
+    /// Every model these flags name, as (what, path): the files and folders a run may read.
+    fn inputs(&self) -> Vec<(&'static str, PathBuf)> {
+        vec![
+            ("the policy folder", self.policy_dir()),
+            ("the TDC folder", self.tdc.clone()),
+            ("the goal samples", self.goals.clone()),
+            ("the task model folder", self.task_model.clone()),
+            ("the action model folder", self.action_model.clone()),
+        ]
+    }
+
     /// The policy folder: `--policy`, or the shipped GCBC.
     fn policy_dir(&self) -> PathBuf {
         self.policy
@@ -221,14 +238,15 @@ pub struct GoalsArgs {
     /// D_π folder (from `belt rollouts`), or a play folder.
     #[arg(long, default_value = "out/rollouts")]
     data: PathBuf,
-    /// Number of goal samples.
+    /// Number of goal samples (at most 1,000,000).
     #[arg(long, default_value_t = 2500)]
     count: usize,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output JSON file.
-    #[arg(long, default_value = "models/goals.json")]
+    /// Output JSON file (the committed samples are models/goals.json; a file there is
+    /// replaced).
+    #[arg(long)]
     out: PathBuf,
     /// Draw from the task completions only (not in the paper): in every rollout, the state at
     /// which each task's detector fires on it, so each goal shows one task just done.
@@ -238,6 +256,18 @@ pub struct GoalsArgs {
 
 /// Run `belt goals`.
 pub fn goals(args: &GoalsArgs) -> Result<()> {
+    const MAX_GOALS: usize = 1_000_000;
+    if args.count == 0 || args.count > MAX_GOALS {
+        bail!(
+            "--count {} is out of range; give 1 to {MAX_GOALS} goal samples (the paper's: 2500)",
+            args.count
+        );
+    }
+    refuse_writing_over(
+        &args.out,
+        "--out",
+        &[("the D_π folder the goals are drawn from", args.data.clone())],
+    )?;
     let bank = if args.completions {
         GoalBank::draw_completions(&args.data, args.count, args.seed)
     } else {
@@ -341,6 +371,9 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
 /// Run `belt plan`.
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
+    if let Some(out) = &args.out {
+        refuse_writing_over(out, "--out", &args.models.inputs())?;
+    }
     let selector = SelectorKind::parse(&args.selector, args.planner.checked_d_cutoff()?)?;
     if !matches!(selector, SelectorKind::Tdc { .. }) {
         // Flags of the TDC selector's that this run does not use: say so, not nothing.
@@ -422,22 +455,6 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
 
 /// Whether `a` and `b` name the same existing file, however spelled or linked (a path that
 /// does not exist names no file).
-fn same_file(a: &Path, b: &Path) -> bool {
-    let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
-        return false;
-    };
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        x.dev() == y.dev() && x.ino() == y.ino()
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = (x, y);
-        std::fs::canonicalize(a).ok() == std::fs::canonicalize(b).ok()
-    }
-}
-
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -524,17 +541,16 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     if args.every == 0 {
         bail!("--every 0 is not a frame interval; give at least 1");
     }
-    if let Some(t) = args.trace.as_deref().filter(|t| same_file(t, &args.plan)) {
-        bail!(
-            "--trace {} is the plan being executed; give the trace another file",
-            t.display()
-        );
-    }
     // The plan's edges are tasks for the policy it was planned with: execute with that one.
     let mut model_args = args.models.clone();
     let from_plan = model_args.policy.is_none() && plan.policy_dir.is_some();
     if from_plan {
         model_args.policy = plan.policy_dir.clone();
+    }
+    if let Some(t) = &args.trace {
+        let mut inputs = model_args.inputs();
+        inputs.insert(0, ("the plan being executed", args.plan.clone()));
+        refuse_writing_over(t, "--trace", &inputs)?;
     }
     let policy_dir = model_args.policy_dir();
     check_models_here(&[("--policy", &policy_dir, true)])?;

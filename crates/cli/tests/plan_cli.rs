@@ -310,7 +310,63 @@ fn bad_planning_input_is_a_clear_error() {
     cfg["policy_weights_hash"] = "0123456789abcdef".into();
     std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
     let other_tm = other_tm.to_str().unwrap();
-    let cases: [(&[&str], &str); 16] = [
+    // Copies of model files for outputs given one of the run's inputs by mistake (a plan
+    // over the goal samples, a trace inside a policy's folder): refused before anything is
+    // written, so the copies stay as they were.
+    let goals = tmp.path().join("goals.json");
+    std::fs::copy(common::root().join("models/goals.json"), &goals).unwrap();
+    let goals = goals.to_str().unwrap();
+    let policy = tmp.path().join("policy-gcbc");
+    copy_folder(&common::root().join("models/policy-gcbc"), &policy);
+    let policy_json = policy.join("policy.json");
+    let policy_text = std::fs::read_to_string(&policy_json).unwrap();
+    let (policy, policy_json) = (policy.to_str().unwrap(), policy_json.to_str().unwrap());
+    let cases: [(&[&str], &str); 21] = [
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--goals",
+                goals,
+                "--out",
+                goals,
+            ],
+            "is the goal samples",
+        ),
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--policy",
+                policy,
+                "--out",
+                policy_json,
+            ],
+            "is inside the policy folder",
+        ),
+        (
+            &[
+                "policy",
+                "trace",
+                "--model",
+                policy,
+                "--tasks",
+                "open_drawer",
+                "--out",
+                policy_json,
+            ],
+            "is inside the traced policy's folder",
+        ),
+        (
+            &["goals", "--data", policy, "--out", policy_json],
+            "is inside the D_π folder",
+        ),
+        (
+            &["goals", "--count", "100000000", "--out", r],
+            "--count 100000000 is out of range; give 1 to 1000000",
+        ),
         (
             &["plan", "--chain", "open_drawer", "--d-cutoff", "-1"],
             "--d-cutoff -1 is invalid; give a positive finite number",
@@ -414,6 +470,11 @@ fn bad_planning_input_is_a_clear_error() {
         let err = stderr(&out);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+    assert_eq!(
+        std::fs::read(goals).unwrap(),
+        std::fs::read(common::root().join("models/goals.json")).unwrap()
+    );
+    assert_eq!(std::fs::read_to_string(policy_json).unwrap(), policy_text);
     // Run away from the repository root (the test's working directory has no models/), the
     // default model paths are missing, and the error says where they are.
     let out = common::belt(&["plan", "--chain", "open_drawer"]);
