@@ -15,7 +15,9 @@
 //! with other settings is refused with an error naming what differs, never mixed in and
 //! never silently deleted. Batch files are written under a temporary name and renamed into
 //! place, so a killed process leaves no half batch behind (there is no fsync: after a machine
-//! crash a damaged file is possible, and it is reported by name).
+//! crash a damaged file is possible, and it is reported by name). Each part starts with an
+//! FNV-1a checksum of its bytes, so a part changed on disk is refused by name, not resumed
+//! from.
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -176,11 +178,18 @@ impl PartialDir {
         self.path(name).is_file()
     }
 
-    /// Reads the part `name` back.
+    /// Reads the part `name` back, checking it against the checksum it was saved with.
     pub(crate) fn load<T: DeserializeOwned>(&self, name: &str) -> Result<T> {
         let path = self.path(name);
         let bytes = std::fs::read(&path).map_err(io(&path))?;
-        postcard::from_bytes(&bytes).map_err(|e| self.damaged(name, e.to_string()))
+        let Some((sum, body)) = bytes.split_first_chunk::<8>() else {
+            return Err(self.damaged(name, format!("{} bytes, too short", bytes.len())));
+        };
+        if u64::from_le_bytes(*sum) != belt_learn::data::fnv1a64(body) {
+            let reason = "its bytes do not match the checksum saved with them".to_string();
+            return Err(self.damaged(name, reason));
+        }
+        postcard::from_bytes(body).map_err(|e| self.damaged(name, e.to_string()))
     }
 
     /// The error for a part that cannot be used.
@@ -191,13 +200,16 @@ impl PartialDir {
         }
     }
 
-    /// Saves `value` as the part `name` (postcard, through a temporary file and a rename).
+    /// Saves `value` as the part `name` (an FNV-1a checksum, then postcard; through a
+    /// temporary file and a rename), so a part changed on disk is refused, not resumed from.
     pub(crate) fn save<T: Serialize + ?Sized>(&self, name: &str, value: &T) -> Result<()> {
         let path = self.path(name);
-        let bytes = postcard::to_stdvec(value).map_err(|e| EvalError::Format {
+        let body = postcard::to_stdvec(value).map_err(|e| EvalError::Format {
             path: path.clone(),
             reason: e.to_string(),
         })?;
+        let mut bytes = belt_learn::data::fnv1a64(&body).to_le_bytes().to_vec();
+        bytes.extend_from_slice(&body);
         write_atomic(&path, &bytes)
     }
 
@@ -498,5 +510,23 @@ mod tests {
         let (r, _, _) = run(&store, None);
         let msg = r.unwrap_err().to_string();
         assert!(msg.contains("batch-0000000000.bin"), "{msg}");
+    }
+
+    #[test]
+    fn a_batch_changed_in_place_is_refused_by_its_checksum() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let _ = run(&store, Some(4));
+        // One payload byte changed, the length kept: postcard alone would read other values.
+        let path = dir.path().join(PARTIAL_DIR).join("batch-0000000000.bin");
+        let mut bytes = std::fs::read(&path).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let store = BatchStore::open(dir.path(), job(1), 10, 4).unwrap();
+        let (r, consumed, _) = run(&store, None);
+        let msg = r.unwrap_err().to_string();
+        assert!(msg.contains("do not match the checksum"), "{msg}");
+        assert!(consumed.is_empty(), "nothing is read from a changed part");
     }
 }
