@@ -831,6 +831,17 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     if chains.is_empty() {
         bail!("there are no valid chains of length {}", args.length);
     }
+    if count.is_some_and(|n| n > chains.len()) {
+        eprintln!(
+            "note: --chains {} asks for more Chain-{} chains than there are; running all {}",
+            args.chains,
+            args.length,
+            chains.len()
+        );
+    }
+    if args.cem_iterations == 0 {
+        bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)");
+    }
     let cfg = EvalConfig {
         planner: args.planner.config(),
         replays: args.replays,

@@ -112,7 +112,7 @@ impl Method {
             name: "method",
             value: s.to_string(),
             accepted: "belt-sim|belt-task|belt-action[:tdc<d>|:oracle<d>|:l2|:uniform][+progress][+draws<n>][+aim<n>][+compose][+shortcut][+replan<r>][+hold<h>], \
-                       cem-sim|cem-task[+progress][+hold<h>], lmp, chain-lmp[+hold<h>] (n, h, r >= 1)",
+                       cem-sim|cem-task[+progress][+hold<h>], lmp, chain-lmp[+hold<h>] (d > 0; n, h, r >= 1)",
         };
         let mut parts = s.split('+');
         let body = parts.next().unwrap_or_default();
@@ -164,6 +164,8 @@ impl Method {
             Some("uniform") => SelectorKind::Uniform,
             Some(t) => {
                 let cutoff = |prefix: &str| t.strip_prefix(prefix).and_then(|d| d.parse().ok());
+                let cutoff =
+                    |prefix: &str| cutoff(prefix).filter(|d: &f64| d.is_finite() && *d > 0.0);
                 if let Some(d_cutoff) = cutoff("tdc") {
                     SelectorKind::Tdc { d_cutoff }
                 } else if let Some(d_cutoff) = cutoff("oracle") {

@@ -871,7 +871,7 @@ impl RolloutData {
                 dir,
                 ROLLOUT_SIDECAR_FILE,
                 "D_π rollouts",
-                "`belt rollouts` (RolloutWriter::finish)",
+                "`belt rollouts`, which writes it when it finishes",
             ));
         }
         let play = PlayData::load(dir)?;

@@ -600,21 +600,7 @@ pub fn train_tdc(
     let start = Instant::now();
     let device = make_device_ordinal(cfg.cuda_device)?;
     let data = load_all(data_dirs)?;
-    // The same data twice would weigh it double, and `tdc_check` could not tell its copies'
-    // splits apart.
-    for (i, d) in data.iter().enumerate() {
-        if let Some(j) = data[..i]
-            .iter()
-            .position(|e| e.sidecar.data_hash == d.sidecar.data_hash)
-        {
-            return Err(LearnError::Config(format!(
-                "the data folders {} and {} hold the same data (hash {}); give each once",
-                data_dirs[j].display(),
-                data_dirs[i].display(),
-                d.sidecar.data_hash
-            )));
-        }
-    }
+    refuse_repeated_data(&data, data_dirs)?;
     let s = data[0].state_dim();
     let dims = cfg.dims(s);
     dims.validate()?;
@@ -1317,6 +1303,25 @@ pub struct TdcCheckReport {
     pub per_class_accuracy: Vec<Option<f64>>,
 }
 
+/// The same data given twice (by hash) is refused: training would weigh it double, and
+/// [`tdc_check`] would count its pairs twice and could not tell its copies' splits apart.
+fn refuse_repeated_data(data: &[PlayData], dirs: &[&Path]) -> Result<()> {
+    for (i, d) in data.iter().enumerate() {
+        if let Some(j) = data[..i]
+            .iter()
+            .position(|e| e.sidecar.data_hash == d.sidecar.data_hash)
+        {
+            return Err(LearnError::Config(format!(
+                "the data folders {} and {} hold the same data (hash {}); give each once",
+                dirs[j].display(),
+                dirs[i].display(),
+                d.sidecar.data_hash
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Evaluates the TDC in `tdc_dir` on `pairs` pairs drawn (as in training) from `data_dirs`: the
 /// held-out episodes of the folders it was trained on (known by their hashes, in any order),
 /// by the split recorded in its config, and every episode of the folders it was not.
@@ -1328,6 +1333,7 @@ pub fn tdc_check(
 ) -> Result<TdcCheckReport> {
     let tdc = Tdc::load(tdc_dir)?;
     let data = load_all(data_dirs)?;
+    refuse_repeated_data(&data, data_dirs)?;
     if data[0].sidecar.meta.layout.hash != tdc.config.layout.hash {
         return Err(LearnError::LayoutMismatch {
             path: tdc_dir.to_path_buf(),

@@ -48,6 +48,8 @@ fn learns_better_than_chance_on_toy_play() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("hold the same data"), "{e}");
+    let e = tdc_check(&rep.tdc_dir, &[d.as_path(), d.as_path()], 2_000, 1).unwrap_err();
+    assert!(e.to_string().contains("hold the same data"), "{e}");
     assert_eq!(check.unseen_folders, 0);
     // A folder it was not trained on is known by its hash, whatever its place in the list:
     // every episode of it is used, and the training folder still gives its held-out ones.
