@@ -88,6 +88,15 @@ impl FreshArgs {
         check_policy: impl FnOnce(&Policy) -> Result<()>,
         f: impl FnOnce(&Path, &Path) -> Result<T>,
     ) -> Result<T> {
+        if self.rollouts == 0 {
+            anyhow::bail!("--rollouts 0 checks on nothing; give at least 1");
+        }
+        if !(self.play_minutes.is_finite() && self.play_minutes > 0.0) {
+            anyhow::bail!(
+                "--play-minutes {} is invalid; give a positive number of minutes",
+                self.play_minutes
+            );
+        }
         let policy = load_policy(&self.policy)
             .with_context(|| format!("loading the policy in {}", self.policy.display()))?;
         check_policy(&policy)?;

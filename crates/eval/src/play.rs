@@ -112,6 +112,13 @@ pub fn record_play_segmented(
         });
     }
     let total = (minutes * 60.0 * CONTROL_HZ).round() as u64;
+    if total == 0 {
+        return Err(EvalError::Parameter {
+            name: "minutes",
+            value: minutes.to_string(),
+            accepted: "at least one control step's worth of minutes (1/1800 at 30 Hz)",
+        });
+    }
     let job = serde_json::json!({
         "kind": "belt play",
         "config": config,
