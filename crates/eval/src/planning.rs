@@ -316,11 +316,32 @@ impl GoalBank {
                 expected,
             });
         }
-        if bank.goals.is_empty() || bank.goals.iter().any(|g| g.len() != OBS_DIM) {
-            return Err(EvalError::Format {
-                path: path.to_path_buf(),
-                reason: format!("needs at least one goal of {OBS_DIM} entries each"),
-            });
+        let bad = |reason: String| EvalError::Format {
+            path: path.to_path_buf(),
+            reason,
+        };
+        if bank.goals.is_empty() {
+            return Err(bad("it has no goals; give at least one".into()));
+        }
+        for (k, g) in bank.goals.iter().enumerate() {
+            if g.len() != OBS_DIM {
+                return Err(bad(format!(
+                    "goal {k} has {} entries; every goal is a state of {OBS_DIM}",
+                    g.len()
+                )));
+            }
+            // Every entry of a playground state is a position, angle or light level, well
+            // inside +-1000.
+            if let Some((j, v)) = g
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !v.is_finite() || v.abs() > 1e3)
+            {
+                return Err(bad(format!(
+                    "goal {k}'s entry {j} ({}) is {v}, which no playground state has",
+                    crate::layout::layout_info().names[j]
+                )));
+            }
         }
         Ok(bank)
     }
@@ -337,10 +358,16 @@ impl GoalBank {
                 source,
             })?;
         }
-        std::fs::write(path, text).map_err(|source| EvalError::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+        // Through a temporary file and a rename: a killed run leaves the old bank whole.
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".partial");
+        let tmp = std::path::PathBuf::from(tmp);
+        let io = |p: &Path| {
+            let p = p.to_path_buf();
+            move |source| EvalError::Io { path: p, source }
+        };
+        std::fs::write(&tmp, text).map_err(io(&tmp))?;
+        std::fs::rename(&tmp, path).map_err(io(path))
     }
 }
 

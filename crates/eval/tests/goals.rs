@@ -59,3 +59,25 @@ fn completion_goals_show_a_task_just_done_on_their_episode() {
     // The uniform draw is another set of states.
     assert_ne!(bank.goals, GoalBank::draw(&play_dir, 40, 7).unwrap().goals);
 }
+
+#[test]
+fn a_goal_bank_is_saved_whole_and_a_bad_one_names_its_goal() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/goals.json");
+    let mut bank = GoalBank::load(&shipped).unwrap();
+    bank.goals.truncate(3);
+    let path = dir.path().join("goals.json");
+    bank.save(&path).unwrap();
+    assert!(!dir.path().join("goals.json.partial").exists());
+    assert_eq!(GoalBank::load(&path).unwrap().goals, bank.goals);
+    let refused = |edit: &dyn Fn(&mut GoalBank), want: &str| {
+        let mut b = bank.clone();
+        edit(&mut b);
+        b.save(&path).unwrap();
+        let e = GoalBank::load(&path).unwrap_err().to_string();
+        assert!(e.contains(want), "{e}");
+    };
+    refused(&|b| b.goals.clear(), "it has no goals");
+    refused(&|b| b.goals[1].truncate(3), "goal 1 has 3 entries");
+    refused(&|b| b.goals[2][0] = 1e30, "goal 2's entry 0");
+}
