@@ -57,16 +57,19 @@ enum Command {
     Render(render::RenderArgs),
 }
 
-/// `path` made absolute through its existing part (the file itself may not exist yet).
+/// `path` made absolute through its nearest existing ancestor (the file, and folders a
+/// writer would create for it, may not exist yet).
 fn resolved(path: &std::path::Path) -> Option<std::path::PathBuf> {
-    if let Ok(p) = std::fs::canonicalize(path) {
-        return Some(p);
+    let path = std::path::absolute(path).ok()?;
+    let mut rest = Vec::new();
+    let mut at = path.as_path();
+    loop {
+        if let Ok(p) = std::fs::canonicalize(at) {
+            return Some(rest.iter().rev().fold(p, |p, part| p.join(part)));
+        }
+        rest.push(at.file_name()?.to_owned());
+        at = at.parent()?;
     }
-    let parent = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    Some(std::fs::canonicalize(parent).ok()?.join(path.file_name()?))
 }
 
 /// Whether `a` and `b` are the same existing file (by device and inode on unix, so a hard
@@ -94,12 +97,13 @@ fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
 pub(crate) fn refuse_writing_over_inputs(
     flag: &str,
     out: &std::path::Path,
-    inputs: &[(&str, &std::path::Path)],
+    inputs: &[(&str, impl AsRef<std::path::Path>)],
 ) -> Result<()> {
     let Some(target) = resolved(out) else {
         return Ok(());
     };
     for (what, input) in inputs {
+        let input = input.as_ref();
         let Ok(i) = std::fs::canonicalize(input) else {
             continue;
         };

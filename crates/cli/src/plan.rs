@@ -66,12 +66,6 @@ fn check_models_here(paths: &[(&str, &PathBuf, bool)]) -> Result<()> {
     Ok(())
 }
 
-/// [`crate::refuse_writing_over_inputs`] with owned paths.
-fn refuse_writing_over(out: &Path, flag: &str, inputs: &[(&str, PathBuf)]) -> Result<()> {
-    let inputs: Vec<(&str, &Path)> = inputs.iter().map(|(w, p)| (*w, p.as_path())).collect();
-    crate::refuse_writing_over_inputs(flag, out, &inputs)
-}
-
 impl ModelArgs {
     /// Every model these flags name, as (what, path): the files and folders a run may read.
     fn inputs(&self) -> Vec<(&'static str, PathBuf)> {
@@ -263,10 +257,10 @@ pub fn goals(args: &GoalsArgs) -> Result<()> {
             args.count
         );
     }
-    refuse_writing_over(
-        &args.out,
+    crate::refuse_writing_over_inputs(
         "--out",
-        &[("the D_π folder the goals are drawn from", args.data.clone())],
+        &args.out,
+        &[("the D_π folder the goals are drawn from", &args.data)],
     )?;
     let bank = if args.completions {
         GoalBank::draw_completions(&args.data, args.count, args.seed)
@@ -372,7 +366,7 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
     if let Some(out) = &args.out {
-        refuse_writing_over(out, "--out", &args.models.inputs())?;
+        crate::refuse_writing_over_inputs("--out", out, &args.models.inputs())?;
     }
     let selector = SelectorKind::parse(&args.selector, args.planner.checked_d_cutoff()?)?;
     if !matches!(selector, SelectorKind::Tdc { .. }) {
@@ -453,8 +447,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-/// Whether `a` and `b` name the same existing file, however spelled or linked (a path that
-/// does not exist names no file).
+/// Writes `value` as pretty JSON to `path`, creating its folder.
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -527,7 +520,15 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     if args.replays == 0 {
         bail!("--replays 0 runs nothing; give at least 1");
     }
-    let longest = plan.edges.iter().map(|e| e.steps).max().unwrap_or(1);
+    // Replanned edges take the plan's durations.
+    let replanned = (args.replan > 0).then(|| plan.settings.planner.durations.iter().copied());
+    let longest = plan
+        .edges
+        .iter()
+        .map(|e| e.steps)
+        .chain(replanned.into_iter().flatten())
+        .max()
+        .unwrap_or(1);
     let max = belt_core::MAX_DURATION;
     if u64::from(args.hold) * u64::from(longest) > u64::from(max) {
         bail!(
@@ -548,9 +549,13 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
         model_args.policy = plan.policy_dir.clone();
     }
     if let Some(t) = &args.trace {
+        // Without replanning, execute reads the plan and its policy only.
         let mut inputs = model_args.inputs();
+        if args.replan == 0 {
+            inputs.truncate(1);
+        }
         inputs.insert(0, ("the plan being executed", args.plan.clone()));
-        refuse_writing_over(t, "--trace", &inputs)?;
+        crate::refuse_writing_over_inputs("--trace", t, &inputs)?;
     }
     let policy_dir = model_args.policy_dir();
     check_models_here(&[("--policy", &policy_dir, true)])?;
@@ -783,6 +788,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             args.methods
         );
     }
+    if args.cem_iterations == 0 && methods.iter().any(|m| matches!(m, Method::Cem { .. })) {
+        bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)");
+    }
     // `belt-task` and `belt-task:tdc64` are one method: the names say so.
     let mut names: Vec<String> = methods.iter().map(Method::name).collect();
     names.sort();
@@ -839,9 +847,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             chains.len()
         );
     }
-    if args.cem_iterations == 0 {
-        bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)");
-    }
+
     let cfg = EvalConfig {
         planner: args.planner.config(),
         replays: args.replays,
@@ -930,14 +936,15 @@ pub struct ReportArgs {
 
 /// Run `belt report`.
 pub fn report_cmd(args: &ReportArgs) -> Result<()> {
+    // The notes head the report (report.md, report.json and what is printed).
     let (records, notes) = read_records_noting(&args.results)?;
-    for note in notes {
-        eprintln!("note: {note}");
-    }
     if records.is_empty() {
         bail!("no records in the result files; run `belt eval` first");
     }
-    let rep: Report = report(&records)?;
+    let rep = Report {
+        notes,
+        ..report(&records)?
+    };
     crate::create_folder(&args.out)?;
     let md = rep.markdown();
     std::fs::write(args.out.join("report.md"), &md)?;

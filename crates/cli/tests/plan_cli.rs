@@ -320,8 +320,22 @@ fn bad_planning_input_is_a_clear_error() {
     copy_folder(&common::root().join("models/policy-gcbc"), &policy);
     let policy_json = policy.join("policy.json");
     let policy_text = std::fs::read_to_string(&policy_json).unwrap();
+    let below = policy.join("new/plan.json");
+    let below = below.to_str().unwrap().to_string();
     let (policy, policy_json) = (policy.to_str().unwrap(), policy_json.to_str().unwrap());
-    let cases: [(&[&str], &str); 21] = [
+    let cases: [(&[&str], &str); 22] = [
+        (
+            &[
+                "plan",
+                "--chain",
+                "open_drawer",
+                "--policy",
+                policy,
+                "--out",
+                &below,
+            ],
+            "is inside the policy folder",
+        ),
         (
             &[
                 "plan",
@@ -475,6 +489,7 @@ fn bad_planning_input_is_a_clear_error() {
         std::fs::read(common::root().join("models/goals.json")).unwrap()
     );
     assert_eq!(std::fs::read_to_string(policy_json).unwrap(), policy_text);
+    assert!(!std::path::Path::new(policy).join("new").exists());
     // Run away from the repository root (the test's working directory has no models/), the
     // default model paths are missing, and the error says where they are.
     let out = common::belt(&["plan", "--chain", "open_drawer"]);

@@ -127,17 +127,25 @@ pub enum EvalError {
 /// Result alias.
 pub type Result<T> = std::result::Result<T, EvalError>;
 
-/// Reads a whole input file as text. Anything but a regular file (a folder, a device such as
-/// `/dev/zero`, a pipe) is refused first: read to its end, a device never ends.
+/// Reads a whole input file as text. A folder or a device (such as `/dev/zero`, which read
+/// to its end never ends) is refused first; a regular file or a pipe is read.
 pub fn read_input(path: &std::path::Path) -> Result<String> {
     let io = |source| EvalError::Io {
         path: path.to_path_buf(),
         source,
     };
-    if !std::fs::metadata(path).map_err(io)?.is_file() {
+    let kind = std::fs::metadata(path).map_err(io)?.file_type();
+    #[cfg(unix)]
+    let device = {
+        use std::os::unix::fs::FileTypeExt;
+        kind.is_char_device() || kind.is_block_device()
+    };
+    #[cfg(not(unix))]
+    let device = false;
+    if kind.is_dir() || device {
         return Err(EvalError::Format {
             path: path.to_path_buf(),
-            reason: "it is not a regular file (a folder, device or pipe); give a file".into(),
+            reason: "it is a folder or a device, not a file; give a file".into(),
         });
     }
     let bytes = std::fs::read(path).map_err(io)?;

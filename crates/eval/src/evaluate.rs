@@ -7,7 +7,7 @@
 //! `shard = (k, n)` keeps the chains at positions `p` with `p % n == k`, for job arrays;
 //! shards write separate files and [`read_records`] merges any number of them.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::OpenOptions;
 use std::io::Write;
 use std::path::Path;
@@ -563,10 +563,11 @@ pub fn read_records(paths: &[impl AsRef<Path>]) -> Result<Vec<EvalRecord>> {
 pub fn read_records_noting(paths: &[impl AsRef<Path>]) -> Result<(Vec<EvalRecord>, Vec<String>)> {
     let mut out: Vec<EvalRecord> = Vec::new();
     let mut notes = Vec::new();
-    // The first record that names its policy, and the first that carries settings, with
-    // their files: every other record must agree with them.
-    let mut policy: Option<(String, &Path)> = None;
-    let mut settings: Option<(serde_json::Value, &Path)> = None;
+    // The records of one method must come from one run; methods of other runs side by side
+    // are noted once.
+    let mut by_method: BTreeMap<String, RunSeen> = BTreeMap::new();
+    let mut all = RunSeen::default();
+    let mut across = None;
     for p in paths {
         let p = p.as_ref();
         let (records, last) = read_results(p, "")?;
@@ -595,46 +596,76 @@ pub fn read_records_noting(paths: &[impl AsRef<Path>]) -> Result<(Vec<EvalRecord
                 p.display()
             ));
         }
-        let other_run = |reason: String| EvalError::OtherRun {
-            path: p.to_path_buf(),
-            reason: format!("{reason}; report one run's results at a time"),
-        };
         for r in &records {
-            if let Some(have) = &r.policy {
-                match &policy {
-                    None => policy = Some((have.clone(), p)),
-                    Some((first, from)) if first != have => {
-                        return Err(other_run(format!(
-                            "its {} record on chain {} comes from the policy of weights hash \
-                             {have}, and {}'s from {first}",
-                            r.method,
-                            r.chain_index,
-                            from.display()
-                        )));
-                    }
-                    Some(_) => {}
-                }
+            let differs = by_method.entry(r.method.clone()).or_default().see(r, p);
+            if let Some(why) = differs {
+                return Err(EvalError::OtherRun {
+                    path: p.to_path_buf(),
+                    reason: format!(
+                        "its {} record on chain {} {why}; report one run's results of a method \
+                         at a time",
+                        r.method, r.chain_index
+                    ),
+                });
             }
-            if let Some(have) = &r.settings {
-                match &settings {
-                    None => settings = Some((have.clone(), p)),
-                    Some((first, from)) => {
-                        if let Some(which) = settings_differ(first, have) {
-                            return Err(other_run(format!(
-                                "its {} record on chain {} was made with other settings than \
-                                 {}'s ({which}, the second value this file's)",
-                                r.method,
-                                r.chain_index,
-                                from.display()
-                            )));
-                        }
-                    }
-                }
+            if let (Some(why), None) = (all.see(r, p), &across) {
+                across = Some(format!(
+                    "{}: its {} records {why}: the report's rows compare methods run otherwise",
+                    p.display(),
+                    r.method
+                ));
             }
         }
         out.extend(records);
     }
+    notes.extend(across);
     Ok((out, notes))
+}
+
+/// What the records read so far say about the run that made them: the policy and the
+/// settings, merged field by field (a model one record did not load, `null`, is taken from
+/// another that did), each with the file it was first seen in.
+#[derive(Default)]
+struct RunSeen {
+    policy: Option<(String, std::path::PathBuf)>,
+    settings: serde_json::Map<String, serde_json::Value>,
+    settings_from: Option<std::path::PathBuf>,
+}
+
+impl RunSeen {
+    /// Adds `r`, read from `path`; says how it differs from what was seen, if it does.
+    fn see(&mut self, r: &EvalRecord, path: &Path) -> Option<String> {
+        if let Some(have) = &r.policy {
+            match &self.policy {
+                None => self.policy = Some((have.clone(), path.to_path_buf())),
+                Some((first, from)) if first != have => {
+                    return Some(format!(
+                        "comes from the policy of weights hash {have}, and {}'s from {first}",
+                        from.display()
+                    ));
+                }
+                Some(_) => {}
+            }
+        }
+        let have = r.settings.as_ref().and_then(|s| s.as_object())?;
+        if let Some(from) = &self.settings_from {
+            let seen = serde_json::Value::Object(self.settings.clone());
+            if let Some(which) = settings_differ(&seen, &serde_json::Value::Object(have.clone())) {
+                return Some(format!(
+                    "was made with other settings than {}'s ({which}; \"now\" is this file's)",
+                    from.display()
+                ));
+            }
+        } else {
+            self.settings_from = Some(path.to_path_buf());
+        }
+        for (k, v) in have {
+            if !v.is_null() && self.settings.get(k).is_none_or(|x| x.is_null()) {
+                self.settings.insert(k.clone(), v.clone());
+            }
+        }
+        None
+    }
 }
 
 /// The settings a record is made with, beyond its method and chain: a rerun into the same

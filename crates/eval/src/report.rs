@@ -206,6 +206,10 @@ pub struct Report {
     /// existed).
     #[serde(default)]
     pub stops: Vec<TaskStops>,
+    /// What reading the results files passed over or found mixed
+    /// ([`crate::evaluate::read_records_noting`]'s notes), printed before the tables.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 fn mean(xs: impl Iterator<Item = f64>) -> Option<f64> {
@@ -396,6 +400,7 @@ pub fn report(records: &[EvalRecord]) -> Result<Report> {
         bias,
         progress,
         stops,
+        notes: Vec::new(),
     })
 }
 
@@ -552,6 +557,13 @@ impl Report {
     /// The tables as Markdown.
     pub fn markdown(&self) -> String {
         let mut s = String::new();
+        if !self.notes.is_empty() {
+            let _ = writeln!(s, "## Notes on the results files\n");
+            for n in &self.notes {
+                let _ = writeln!(s, "- {n}");
+            }
+            let _ = writeln!(s);
+        }
         let _ = writeln!(s, "## Table 1: Chain-{}\n", self.length);
         let _ = writeln!(
             s,
@@ -1024,22 +1036,36 @@ mod tests {
                 chain: tasks.into(),
                 ..rec(method, chain, Some(found), successes)
             };
-        // Chain 0 has a drawer task and a button, chain 1 a block and a button.
-        let (a, b) = ("open_drawer,push_red", "rotate_left,push_blue");
+        // Chain 0 has a drawer task and a button, chain 1 a block and a button, chain 2 the
+        // door and a button.
+        let (a, b, c) = (
+            "open_drawer,push_red",
+            "rotate_left,push_blue",
+            "open_sliding,push_green",
+        );
         let recs = vec![
             on("belt-sim:tdc64", 0, a, true, 2),
             on("belt-sim:tdc64", 1, b, true, 0),
+            on("belt-sim:tdc64", 2, c, true, 0),
             on("belt-task:tdc64", 0, a, true, 9),
             on("belt-task:tdc64", 1, b, false, 0),
+            on("belt-task:tdc64", 2, c, true, 9),
         ];
         let rep = report(&recs).unwrap();
         let row = |f: &str| rep.table2.iter().find(|r| r.family == f).unwrap().clone();
-        // Overall: sim found 2/2 with 1 of 2 feasible; task found 1/2, feasible 1 of 1.
+        let near = |x: Option<f64>, want: f64| x.is_some_and(|x| (x - want).abs() < 1e-12);
+        // Overall: sim found 3/3 with 1 of 3 feasible; task found 2/3, feasible 2 of 2.
         let all = row("overall");
         assert_eq!(rep.table2[0].family, "overall");
-        assert_eq!(all.found_ratio, Some(0.5));
-        assert_eq!(all.feasible_ratio, Some(2.0));
-        assert_eq!(all.success_ratio, Some((9.0 / 9.0) / (2.0 / 18.0)));
+        assert!(near(all.found_ratio, 2.0 / 3.0), "{all:?}");
+        assert!(near(all.feasible_ratio, 3.0), "{all:?}");
+        assert!(near(all.success_ratio, 1.0 / (2.0 / 27.0)), "{all:?}");
+        // The door's chain: both found, the simulator's plan never feasible, the task
+        // model's always: no feasible ratio ("--"), as the paper's rotate-left row.
+        let slider = row("slider");
+        assert_eq!(slider.found_ratio, Some(1.0));
+        assert_eq!(slider.task.as_ref().unwrap().feasible, Some(1.0));
+        assert_eq!(slider.feasible_ratio, None);
         // The drawer family holds chain 0 only: both found, both feasible.
         let drawer = rep
             .table2
@@ -1061,7 +1087,7 @@ mod tests {
         assert_eq!(rotate.feasible_ratio, None);
         let md = rep.markdown();
         assert!(
-            md.contains("| overall | 2 / 2 | 100% | 50% | 0.50 | 50% | 100% | 2.00 |"),
+            md.contains("| overall | 3 / 3 | 100% | 67% | 0.67 | 33% | 100% | 3.00 |"),
             "{md}"
         );
     }

@@ -171,19 +171,29 @@ fn cem_refits_to_successful_sequences_by_default_and_to_progress_on_request() {
         assert_eq!(prop.goals.len(), 300);
         let (first, later) = prop.goals.split_at(100);
         assert!(first.iter().all(in_bank), "iteration 0 draws from the bank");
-        (out, later.iter().filter(|g| in_bank(g)).count())
+        // The share of goals with the drawer open (entry 6 above 0.1), first iteration and
+        // later ones.
+        let open =
+            |gs: &[Vec<f32>]| gs.iter().filter(|g| g[6] > 0.1).count() as f64 / gs.len() as f64;
+        let shares = (open(first), open(later));
+        (out, later.iter().filter(|g| in_bank(g)).count(), shares)
     };
     // No sequence succeeds: the paper's rule has nothing to refit to and keeps drawing from
     // the bank; the progress rule refits to its elites anyway and draws around them.
-    let (out, from_bank) = run(false, CemRefit::Successful);
+    let (out, from_bank, _) = run(false, CemRefit::Successful);
     assert!(!out.solved);
     assert_eq!(from_bank, 200);
-    let (_, from_bank) = run(false, CemRefit::Progress);
+    let (_, from_bank, _) = run(false, CemRefit::Progress);
     assert_eq!(from_bank, 0);
-    // Edges that reach their goals: goals with the drawer open succeed, and both rules refit.
-    let (out, from_bank) = run(true, CemRefit::Successful);
+    // Edges that reach their goals: goals with the drawer open succeed, and the paper's rule
+    // refits to those alone, so later iterations ask for an open drawer far more often.
+    let (out, from_bank, (first, later)) = run(true, CemRefit::Successful);
     assert!(out.solved);
     assert_eq!(from_bank, 0);
+    assert!(
+        later > 0.9 && later > first + 0.3,
+        "drawer open: {first} then {later}"
+    );
 }
 
 #[test]
@@ -616,6 +626,50 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     std::fs::write(&repolicied, text.replace(&hash, "0000000000000000")).unwrap();
     let e = read_records(&[&out, &repolicied]).unwrap_err().to_string();
     assert!(e.contains("policy of weights hash 0000000000000000"), "{e}");
+    // A file whose run did not load the TDC (null) listed first does not hide two others
+    // that loaded different ones: what each record knows is merged.
+    let set_tdc = |tdc: serde_json::Value| -> String {
+        text.lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v["settings"]["tdc"] = tdc.clone();
+                format!("{v}\n")
+            })
+            .collect()
+    };
+    let (no_tdc, other_tdc) = (
+        dir.path().join("no-tdc.jsonl"),
+        dir.path().join("tdc2.jsonl"),
+    );
+    std::fs::write(&no_tdc, set_tdc(serde_json::Value::Null)).unwrap();
+    std::fs::write(&other_tdc, set_tdc("ffffffffffffffff".into())).unwrap();
+    let e = read_records(&[&no_tdc, &out, &other_tdc])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("other settings") && e.contains("tdc"), "{e}");
+    // Different methods from runs of other settings side by side are read, with a note.
+    let only = |method: &str, text: &str| -> String {
+        text.lines()
+            .filter(|l| l.contains(&format!("\"method\":\"{method}\"")))
+            .map(|l| format!("{l}\n"))
+            .collect()
+    };
+    let (sim, oracle) = (
+        dir.path().join("sim.jsonl"),
+        dir.path().join("oracle.jsonl"),
+    );
+    std::fs::write(&sim, only("belt-sim:l2", &text)).unwrap();
+    std::fs::write(
+        &oracle,
+        only("chain-lmp", &std::fs::read_to_string(&reseeded).unwrap()),
+    )
+    .unwrap();
+    let (recs, notes) = read_records_noting(&[&sim, &oracle]).unwrap();
+    assert_eq!(recs.len(), 6);
+    assert!(
+        notes.len() == 1 && notes[0].contains("compare methods run otherwise"),
+        "{notes:?}"
+    );
     let inflated = dir.path().join("inflated.jsonl");
     let line = text.lines().next().unwrap();
     let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
@@ -626,7 +680,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let e = read_records(&[std::path::Path::new("/dev/zero")])
         .unwrap_err()
         .to_string();
-    assert!(e.contains("not a regular file"), "{e}");
+    assert!(e.contains("a folder or a device, not a file"), "{e}");
     // BELT records carry their tree: node counts by tasks done over every node, the best
     // path's count among them, and the tree's shape; the oracle records neither.
     for r in &recs {

@@ -218,8 +218,14 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
 /// (a finished run's model whose checkpoints are gone, or a model copied there), which the run
 /// would otherwise replace without a word.
 pub fn refuse_finished_model(dir: &Path, what: &'static str) -> Result<()> {
+    if dir.is_file() {
+        return Err(LearnError::Config(format!(
+            "{} is a file where the trained {what} would go; give another --out",
+            dir.display()
+        )));
+    }
     let holds_files = std::fs::read_dir(dir).is_ok_and(|mut e| e.next().is_some());
-    if holds_files || dir.is_file() {
+    if holds_files {
         return Err(LearnError::FinishedModel {
             dir: dir.to_path_buf(),
             what,

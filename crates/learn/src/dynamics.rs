@@ -983,11 +983,9 @@ fn start_run(
     };
     let existing = checkpoint::list_checkpoints(ck_root)?;
     let Some((step, dir)) = existing.last() else {
-        let what = match kind {
-            DynamicsKind::TaskModel => "task model",
-            DynamicsKind::ActionModel => "action model",
-        };
-        checkpoint::refuse_finished_model(&ck_root.with_file_name(kind.dir_name()), what)?;
+        // `ck_root` is `<out>/checkpoints`; the final model goes beside it.
+        let model_dir = ck_root.with_file_name(kind.dir_name());
+        checkpoint::refuse_finished_model(&model_dir, kind.noun())?;
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let net = DeltaNet::new(&base.dims, Source::Init(&mut init_rng), device)?;
         let adam = Adam::new(&net.params.vars, cfg.lr)?;

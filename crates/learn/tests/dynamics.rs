@@ -284,14 +284,16 @@ fn resumed_run_equals_uninterrupted_run() {
         matches!(&e, LearnError::ResumeMismatch { field, .. } if field.contains("task model")),
         "{e}"
     );
-    // With the checkpoints gone, starting afresh would replace the finished model: refused.
+    // With the checkpoints gone, starting afresh would replace the finished model: refused,
+    // and the model left as it was.
+    let before = weights(&rest.model_dir, k);
     std::fs::remove_dir_all(tmp.path().join("b/checkpoints")).unwrap();
     let e = train_task_model(&c, &d, &tmp.path().join("b"), go()).unwrap_err();
     assert!(
         e.to_string().contains("already holds a trained task model"),
         "{e}"
     );
-    assert_eq!(weights(&again.model_dir, k), weights(&rest.model_dir, k));
+    assert_eq!(weights(&rest.model_dir, k), before);
 }
 
 #[test]
