@@ -131,7 +131,8 @@ fn an_error_that_quotes_its_cause_is_not_followed_by_it_again() {
     ]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.matches("Is a directory").count(), 1, "{err}");
+    assert_eq!(err.matches("a folder or a device").count(), 1, "{err}");
+    assert!(err.contains("give another --out"), "{err}");
 }
 
 #[test]

@@ -127,9 +127,17 @@ pub enum EvalError {
 /// Result alias.
 pub type Result<T> = std::result::Result<T, EvalError>;
 
-/// Reads a whole input file as text. A folder or a device (such as `/dev/zero`, which read
-/// to its end never ends) is refused first; a regular file or a pipe is read.
+/// Reads a whole input file as text ([`read_input_bytes`], then UTF-8).
 pub fn read_input(path: &std::path::Path) -> Result<String> {
+    String::from_utf8(read_input_bytes(path)?).map_err(|e| EvalError::Format {
+        path: path.to_path_buf(),
+        reason: format!("it is not UTF-8 text ({e})"),
+    })
+}
+
+/// Reads a whole input file. A folder or a device (such as `/dev/zero`, which read to its
+/// end never ends) is refused first; a regular file or a pipe is read.
+pub fn read_input_bytes(path: &std::path::Path) -> Result<Vec<u8>> {
     let io = |source| EvalError::Io {
         path: path.to_path_buf(),
         source,
@@ -145,12 +153,8 @@ pub fn read_input(path: &std::path::Path) -> Result<String> {
     if kind.is_dir() || device {
         return Err(EvalError::Format {
             path: path.to_path_buf(),
-            reason: "it is a folder or a device, not a file; give a file".into(),
+            reason: "it is a folder or a device, not a file".into(),
         });
     }
-    let bytes = std::fs::read(path).map_err(io)?;
-    String::from_utf8(bytes).map_err(|e| EvalError::Format {
-        path: path.to_path_buf(),
-        reason: format!("it is not UTF-8 text ({e})"),
-    })
+    std::fs::read(path).map_err(io)
 }

@@ -788,16 +788,21 @@ fn read_for_append(path: &Path) -> Result<(Vec<EvalRecord>, LastLine)> {
 /// Reads and parses the results file `path` ([`parse_results`]); a file that is not one (not
 /// UTF-8, or a line that is no record) is an error ending with `advice`.
 fn read_results(path: &Path, advice: &str) -> Result<(Vec<EvalRecord>, LastLine)> {
+    let bytes = match crate::read_input_bytes(path) {
+        // A folder or a device: said once, with the advice.
+        Err(EvalError::Format { path, reason }) => {
+            let reason = format!("{reason}{advice}");
+            return Err(EvalError::Format { path, reason });
+        }
+        other => other?,
+    };
     let not_results = |reason: String| EvalError::Format {
         path: path.to_path_buf(),
         reason: format!(
             "{reason}; it is not a results file of `belt eval` (one JSON record per line){advice}"
         ),
     };
-    let text = match crate::read_input(path) {
-        Err(EvalError::Format { reason, .. }) => return Err(not_results(reason)),
-        other => other?,
-    };
+    let text = String::from_utf8(bytes).map_err(|e| not_results(e.to_string()))?;
     parse_results(&text).map_err(not_results)
 }
 

@@ -33,7 +33,7 @@ pub mod resume;
 pub mod rollouts;
 
 mod error;
-pub use error::{EvalError, Result, read_input};
+pub use error::{EvalError, Result, read_input, read_input_bytes};
 
 use belt_learn::{Actor, Policy};
 use belt_playground::{Action, Observation, Playground, PlaygroundError};
