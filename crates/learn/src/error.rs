@@ -188,7 +188,10 @@ pub enum LearnError {
         what: &'static str,
     },
     /// A safetensors file is truncated, corrupt or lacks a tensor.
-    #[error("corrupt or incomplete checkpoint file {path}: {reason}")]
+    #[error(
+        "corrupt or incomplete checkpoint file {path}: {reason} (in a training run's \
+         checkpoints/, removing that step's folder resumes from the one before)"
+    )]
     CorruptCheckpoint {
         /// The safetensors file.
         path: PathBuf,
