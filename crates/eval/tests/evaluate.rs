@@ -671,7 +671,12 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         "{notes:?}"
     );
     let inflated = dir.path().join("inflated.jsonl");
-    let line = text.lines().next().unwrap();
+    // (A chain-lmp record: it always ran its 2 executions. Lines are in the order the
+    // pairs finished, which varies.)
+    let line = text
+        .lines()
+        .find(|l| l.contains("\"method\":\"chain-lmp\""))
+        .unwrap();
     let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
     v["successes"] = 50.into();
     std::fs::write(&inflated, format!("{v}\n")).unwrap();
