@@ -628,7 +628,8 @@ pub fn read_records_noting(paths: &[impl AsRef<Path>]) -> Result<(Vec<EvalRecord
 #[derive(Default)]
 struct RunSeen {
     policy: Option<(String, std::path::PathBuf)>,
-    settings: serde_json::Map<String, serde_json::Value>,
+    /// A JSON object, the merged settings.
+    settings: serde_json::Value,
     settings_from: Option<std::path::PathBuf>,
 }
 
@@ -647,10 +648,9 @@ impl RunSeen {
                 Some(_) => {}
             }
         }
-        let have = r.settings.as_ref().and_then(|s| s.as_object())?;
+        let have_value = r.settings.as_ref().filter(|s| s.is_object())?;
         if let Some(from) = &self.settings_from {
-            let seen = serde_json::Value::Object(self.settings.clone());
-            if let Some(which) = settings_differ(&seen, &serde_json::Value::Object(have.clone())) {
+            if let Some(which) = settings_differ(&self.settings, have_value) {
                 return Some(format!(
                     "was made with other settings than {}'s ({which}; \"now\" is this file's)",
                     from.display()
@@ -659,9 +659,13 @@ impl RunSeen {
         } else {
             self.settings_from = Some(path.to_path_buf());
         }
-        for (k, v) in have {
-            if !v.is_null() && self.settings.get(k).is_none_or(|x| x.is_null()) {
-                self.settings.insert(k.clone(), v.clone());
+        if !self.settings.is_object() {
+            self.settings = serde_json::Value::Object(Default::default());
+        }
+        let seen = self.settings.as_object_mut()?;
+        for (k, v) in have_value.as_object()? {
+            if !v.is_null() && seen.get(k).is_none_or(|x| x.is_null()) {
+                seen.insert(k.clone(), v.clone());
             }
         }
         None
@@ -915,6 +919,14 @@ fn settings_differ(have: &serde_json::Value, want: &serde_json::Value) -> Option
     let (Some(h), Some(w)) = (have.as_object(), want.as_object()) else {
         return (have != want).then(|| crate::resume::differing_fields(have, want));
     };
+    // The common case, agreement, is decided without copying either side.
+    let known = |v: &serde_json::Value| !v.is_null();
+    let agree = h
+        .iter()
+        .all(|(k, v)| !known(v) || w.get(k).is_none_or(|x| !known(x) || x == v));
+    if agree {
+        return None;
+    }
     let mut have = h.clone();
     let mut want = w.clone();
     have.retain(|k, v| !v.is_null() && w.get(k).is_some_and(|x| !x.is_null()));

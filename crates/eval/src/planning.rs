@@ -358,16 +358,8 @@ impl GoalBank {
                 source,
             })?;
         }
-        // Through a temporary file and a rename: a killed run leaves the old bank whole.
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".partial");
-        let tmp = std::path::PathBuf::from(tmp);
-        let io = |p: &Path| {
-            let p = p.to_path_buf();
-            move |source| EvalError::Io { path: p, source }
-        };
-        std::fs::write(&tmp, text).map_err(io(&tmp))?;
-        std::fs::rename(&tmp, path).map_err(io(path))
+        // A killed run leaves the old bank whole.
+        crate::resume::write_atomic(path, text.as_bytes())
     }
 }
 

@@ -68,7 +68,11 @@ fn a_goal_bank_is_saved_whole_and_a_bad_one_names_its_goal() {
     bank.goals.truncate(3);
     let path = dir.path().join("goals.json");
     bank.save(&path).unwrap();
-    assert!(!dir.path().join("goals.json.partial").exists());
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, ["goals.json"], "no temporary file is left");
     assert_eq!(GoalBank::load(&path).unwrap().goals, bank.goals);
     let refused = |edit: &dyn Fn(&mut GoalBank), want: &str| {
         let mut b = bank.clone();
