@@ -220,7 +220,7 @@ enum TrainWhat {
     /// Train the temporal distance classifier on play and/or rollout folders.
     Tdc {
         /// Data folders (play data or D_π rollouts), comma separated.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(long, value_delimiter = ',', required = true, value_parser = crate::data_folder)]
         data: Vec<PathBuf>,
         #[command(flatten)]
         common: TrainCommon,
@@ -232,7 +232,7 @@ enum TrainWhat {
         arch: Option<ArchArg>,
         /// Play data folders (from `belt play`, `belt corrections`), comma separated; their
         /// episodes are pooled.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(long, value_delimiter = ',', required = true, value_parser = crate::data_folder)]
         data: Vec<PathBuf>,
         #[command(flatten)]
         common: TrainCommon,
@@ -248,7 +248,7 @@ enum TrainWhat {
     /// Train the action model p(x_{t+1} | x_t, a_t) on play and/or rollout folders.
     ActionModel {
         /// Data folders (play data or D_π rollouts), comma separated.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(long, value_delimiter = ',', required = true, value_parser = crate::data_folder)]
         data: Vec<PathBuf>,
         #[command(flatten)]
         common: TrainCommon,
@@ -544,12 +544,8 @@ fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bo
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let tmp = out.with_extension("json.partial");
-    let w = std::io::BufWriter::new(
-        std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?,
-    );
-    serde_json::to_writer(w, &file).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, out).with_context(|| format!("writing {}", out.display()))?;
+    let bytes = serde_json::to_vec(&file).with_context(|| format!("writing {}", out.display()))?;
+    belt_learn::data::write_atomic(out, &bytes)?;
 
     let mut summary = std::collections::BTreeMap::new();
     for task in &tasks {
@@ -764,7 +760,7 @@ enum TdcWhat {
         /// Data folders, comma separated: a folder the TDC was trained on (known by its hash,
         /// in any order) gives its held-out episodes, any other folder every episode. Without
         /// it, fresh play and rollouts (the options below; `--seed` also seeds the pair draw).
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', value_parser = crate::data_folder)]
         data: Vec<PathBuf>,
         /// Pairs to evaluate.
         #[arg(long, default_value_t = 20_000)]

@@ -61,11 +61,10 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename.
+/// Writes `bytes` to `path` through a temporary file and a rename (belt-learn's
+/// [`belt_learn::data::write_atomic`], with this crate's error).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io(path))
+    Ok(belt_learn::data::write_atomic(path, bytes)?)
 }
 
 pub(crate) use belt_learn::checkpoint::differing_fields;
@@ -395,7 +394,11 @@ mod tests {
         }
         assert_eq!(sim, (0..4).collect::<Vec<_>>());
         // A kill in the middle of writing the next batch leaves only its temporary file.
-        std::fs::write(out.join(PARTIAL_DIR).join("batch-0000000004.tmp"), b"cut").unwrap();
+        std::fs::write(
+            out.join(PARTIAL_DIR).join("batch-0000000004.bin.partial"),
+            b"cut",
+        )
+        .unwrap();
 
         let second = BatchStore::open(&out, job(1), 10, 4).unwrap();
         assert_eq!(second.saved(), 4);

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{LayoutInfo, fnv1a64};
+use crate::data::{LayoutInfo, fnv1a64, write_json_atomic};
 use crate::error::{LearnError, Result, io_err};
 use crate::model::ModelDims;
 use crate::train::TrainConfig;
@@ -207,10 +207,7 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
     sampling.validate()?;
     let mut cfg = read_config(dir)?;
     cfg.sampling = sampling;
-    let path = dir.join(CONFIG_FILE);
-    let tmp = dir.join(format!("{CONFIG_FILE}.tmp"));
-    write_pretty_json(&tmp, &cfg)?;
-    std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
+    write_json_atomic(&dir.join(CONFIG_FILE), &cfg)?;
     Ok(cfg)
 }
 
@@ -232,15 +229,6 @@ pub fn refuse_finished_model(dir: &Path, what: &'static str) -> Result<()> {
         });
     }
     Ok(())
-}
-
-/// Writes `value` as pretty-printed JSON to `path`.
-fn write_pretty_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    let json = serde_json::to_string_pretty(value).map_err(|source| LearnError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    std::fs::write(path, json).map_err(io_err(path))
 }
 
 /// Reads the weights of a checkpoint folder as raw bytes, checking them against the hash in
@@ -315,7 +303,7 @@ pub(crate) fn write_checkpoint_files<C: Serialize>(
     if let Some(o) = optim {
         candle_core::safetensors::save(o, tmp.join(OPTIM_FILE))?;
     }
-    write_pretty_json(&tmp.join(files.1), cfg)?;
+    write_json_atomic(&tmp.join(files.1), cfg)?;
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
     }

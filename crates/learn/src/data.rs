@@ -112,15 +112,22 @@ fn install_data_file(path: &Path) -> Result<String> {
     Ok(format!("{:016x}", fnv1a64(&bytes)))
 }
 
-/// Writes a sidecar through a temporary file and a rename, so it is either whole or absent.
-fn write_sidecar(path: &Path, value: &impl Serialize) -> Result<()> {
+/// Writes `bytes` to `path` through `<name>.partial` beside it and a rename, so a killed
+/// writer leaves `path` as it was (whole or absent), never half written. Every crate's
+/// small files (sidecars, configurations, results parts, goal banks, traces) go through it.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = partial_path(path);
+    std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_err(path))
+}
+
+/// [`write_atomic`] of `value` as pretty-printed JSON.
+pub fn write_json_atomic(path: &Path, value: &impl Serialize) -> Result<()> {
     let json = serde_json::to_string_pretty(value).map_err(|source| LearnError::Json {
         path: path.to_path_buf(),
         source,
     })?;
-    let tmp = partial_path(path);
-    std::fs::write(&tmp, json).map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_err(path))
+    write_atomic(path, json.as_bytes())
 }
 
 /// FNV-1a, 64 bit: tiny, dependency-free and plenty to detect a changed file.
@@ -353,7 +360,7 @@ impl PlayWriter {
             data_hash,
             meta: self.meta.clone(),
         };
-        write_sidecar(&self.dir.join(SIDECAR_FILE), &sidecar)?;
+        write_json_atomic(&self.dir.join(SIDECAR_FILE), &sidecar)?;
         Ok(sidecar)
     }
 }
@@ -844,7 +851,7 @@ impl RolloutWriter {
         w.close().map_err(pq)?;
         self.info.data_hash = install_data_file(&path)?;
         self.info.rollouts = self.rows.len() as u64;
-        write_sidecar(&self.dir.join(ROLLOUT_SIDECAR_FILE), &self.info)?;
+        write_json_atomic(&self.dir.join(ROLLOUT_SIDECAR_FILE), &self.info)?;
         Ok((play, self.info))
     }
 }
@@ -976,5 +983,24 @@ mod tests {
     fn fnv_known_values() {
         assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
         assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    #[test]
+    fn atomic_writes_replace_whole_files_and_leave_no_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("goals.json");
+        std::fs::write(&path, "old").unwrap();
+        write_json_atomic(&path, &vec![1, 2]).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "[\n  1,\n  2\n]");
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["goals.json"]);
+        // A write that cannot happen leaves the file as it was and names the path.
+        let missing = dir.path().join("missing").join("x.json");
+        let e = write_atomic(&missing, b"new").unwrap_err().to_string();
+        assert!(e.contains("x.json.partial"), "{e}");
+        assert!(!missing.exists());
     }
 }
