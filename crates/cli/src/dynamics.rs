@@ -226,7 +226,7 @@ enum ActionModelWhat {
         model: PathBuf,
         /// Play or rollout folders to check on, comma separated (their held-out episodes if
         /// the model was trained on them); default: fresh play and rollouts.
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', value_parser = crate::data_folder)]
         data: Vec<PathBuf>,
         /// Most windows per data folder.
         #[arg(long, default_value_t = 2_000)]

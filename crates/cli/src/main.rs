@@ -123,6 +123,20 @@ pub(crate) fn refuse_writing_over_inputs(
     Ok(())
 }
 
+/// Parses one folder of a comma-separated `--data` list; an empty one (two commas in a row,
+/// or a comma at either end) is refused with what is accepted.
+pub(crate) fn data_folder(s: &str) -> std::result::Result<std::path::PathBuf, String> {
+    if s.trim().is_empty() {
+        return Err(
+            "an empty folder name in the list (two commas in a row, or a comma at \
+                    either end); accepted: data folders separated by single commas, e.g. \
+                    out/play,out/rollouts"
+                .into(),
+        );
+    }
+    Ok(s.into())
+}
+
 /// Creates the output folder `dir` (and its parents); a file in its place is named as such.
 pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
     if dir.is_file() {

@@ -148,6 +148,23 @@ fn a_missing_data_folder_is_a_clear_error() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/nonexistent/play"), "{err}");
+    // An empty name in the list is named as such, with what is accepted.
+    for list in ["a,,b", "a,", ",a"] {
+        let out = belt(&[
+            "train",
+            "tdc",
+            "--data",
+            list,
+            "--out",
+            "/tmp/belt-never-written",
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{list}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("an empty folder name in the list") && err.contains("single commas"),
+            "{list}: {err}"
+        );
+    }
 }
 
 #[test]
