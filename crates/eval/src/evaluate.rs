@@ -721,7 +721,13 @@ enum LastLine {
 
 /// What makes a parsed record one that `belt eval` cannot have written, if anything: a method
 /// it does not know, a chain that is not `length` known tasks, more successes than executions.
-fn record_problem(r: &EvalRecord) -> Option<String> {
+///
+/// `chains` holds Chain-k by length, enumerated once per length met: a record's chain must be
+/// the one its index names.
+fn record_problem(
+    r: &EvalRecord,
+    chains: &mut BTreeMap<usize, Vec<symbolic::Chain>>,
+) -> Option<String> {
     if let Err(e) = Method::parse(&r.method, 64.0) {
         return Some(e.to_string());
     }
@@ -732,8 +738,42 @@ fn record_problem(r: &EvalRecord) -> Option<String> {
             r.chain, r.length
         ));
     }
-    (r.successes > r.replays)
-        .then(|| format!("{} successes of {} executions", r.successes, r.replays))
+    if r.successes > r.replays {
+        return Some(format!(
+            "{} successes of {} executions",
+            r.successes, r.replays
+        ));
+    }
+    let max = symbolic::MAX_ENUMERATED_LENGTH;
+    if r.length == 0 || r.length > max {
+        return Some(format!(
+            "Chain-{}: no run has chains of that length (1 to {max})",
+            r.length
+        ));
+    }
+    let all = chains
+        .entry(r.length)
+        .or_insert_with(|| symbolic::chains(r.length));
+    match all.get(r.chain_index) {
+        None => Some(format!(
+            "chain index {} is past the {} chains of Chain-{}",
+            r.chain_index,
+            all.len(),
+            r.length
+        )),
+        Some(c) if tasks.into_iter().flatten().ne(c.tasks.iter().copied()) => Some(format!(
+            "chain index {} of Chain-{} is {}, not {}",
+            r.chain_index,
+            r.length,
+            c.tasks
+                .iter()
+                .map(|t| t.name())
+                .collect::<Vec<_>>()
+                .join(","),
+            r.chain
+        )),
+        Some(_) => None,
+    }
 }
 
 /// Parses the text of a results file: the records of its complete lines, and what its last
@@ -746,13 +786,14 @@ fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine),
         text.rfind('\n').map_or(0, |i| i + 1)
     };
     let mut records = Vec::new();
+    let mut chains = BTreeMap::new();
     for (i, line) in text[..keep].lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
         let r =
             serde_json::from_str::<EvalRecord>(line).map_err(|e| format!("line {}: {e}", i + 1))?;
-        if let Some(why) = record_problem(&r) {
+        if let Some(why) = record_problem(&r, &mut chains) {
             return Err(format!("line {}: {why}", i + 1));
         }
         records.push(r);
@@ -761,7 +802,7 @@ fn parse_results(text: &str) -> std::result::Result<(Vec<EvalRecord>, LastLine),
     let last = if last.trim().is_empty() {
         LastLine::Complete
     } else if let Ok(r) = serde_json::from_str::<EvalRecord>(last) {
-        if let Some(why) = record_problem(&r) {
+        if let Some(why) = record_problem(&r, &mut chains) {
             return Err(format!("line {}: {why}", text[..keep].lines().count() + 1));
         }
         records.push(r);
@@ -938,9 +979,11 @@ fn settings_differ(have: &serde_json::Value, want: &serde_json::Value) -> Option
     (have != want).then(|| crate::resume::differing_fields(&have, &want))
 }
 
-/// `<results>.lock`, holding the writer's process id while [`run_eval`] appends: two runs
-/// into one file would both run the missing pairs and write them twice. A lock whose process
-/// is gone (a killed run) is taken over; without `/proc` to tell, it must be removed by hand.
+/// `<results>.lock`, holding the writer's process id and its start time while [`run_eval`]
+/// appends: two runs into one file would both run the missing pairs and write them twice. A
+/// lock whose process is gone (a killed run) is taken over, and so is one whose process id
+/// now names a process started at another time (the id reused since the kill, or since a
+/// reboot). Without `/proc` to tell, a lock must be removed by hand.
 struct ResultsLock {
     path: std::path::PathBuf,
 }
@@ -952,13 +995,29 @@ impl ResultsLock {
         std::path::PathBuf::from(name)
     }
 
-    /// The lock's holder (its text) and whether that process is alive.
+    /// The text a lock holds: this process's id, then its start time where `/proc` gives it.
+    fn text() -> String {
+        let pid = std::process::id();
+        match process_start_time(pid) {
+            Some(start) => format!("{pid} {start}"),
+            None => pid.to_string(),
+        }
+    }
+
+    /// The lock's holder (its process id, as written) and whether that process still runs.
+    /// A lock of an older build holds the id alone and is judged by it.
     fn holder(path: &Path) -> (String, bool) {
-        let holder = std::fs::read_to_string(path).unwrap_or_default();
-        let pid = holder.trim().parse::<u32>().ok();
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        let mut fields = text.split_whitespace();
+        let holder = fields.next().unwrap_or_default().to_string();
+        let pid = holder.parse::<u32>().ok();
+        let started = fields.next().and_then(|s| s.parse::<u64>().ok());
         let proc = Path::new("/proc");
         let alive = match pid {
-            Some(pid) if proc.is_dir() => proc.join(pid.to_string()).exists(),
+            Some(pid) if proc.is_dir() => match started {
+                Some(start) => process_start_time(pid) == Some(start),
+                None => proc.join(pid.to_string()).exists(),
+            },
             _ => !proc.is_dir(),
         };
         (holder, alive)
@@ -979,7 +1038,7 @@ impl ResultsLock {
         for _ in 0..2 {
             match OpenOptions::new().write(true).create_new(true).open(&path) {
                 Ok(mut f) => {
-                    write!(f, "{}", std::process::id()).map_err(io)?;
+                    write!(f, "{}", Self::text()).map_err(io)?;
                     return Ok(Self { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
@@ -991,7 +1050,7 @@ impl ResultsLock {
                                 "another `belt eval` (process {}) is writing it (its lock is {}); \
                                  wait for it to finish, give another --out, or remove the lock \
                                  if that process is gone",
-                                holder.trim(),
+                                holder,
                                 path.display()
                             ),
                         });
@@ -1007,6 +1066,17 @@ impl ResultsLock {
             reason: format!("its lock {} keeps coming back", path.display()),
         })
     }
+}
+
+/// When process `pid` started, in clock ticks since boot (field 22 of `/proc/<pid>/stat`), or
+/// `None` where there is no such process or no `/proc`. A process id and its start time name
+/// one process; the id alone may be reused.
+fn process_start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces and parentheses;
+    // the fields after its last `)` start at field 3.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(22 - 3)?.parse().ok()
 }
 
 impl Drop for ResultsLock {

@@ -17,6 +17,7 @@ use belt_eval::planning::{
 };
 use belt_eval::report::report;
 use belt_learn::{Policy, Tdc};
+use belt_playground::symbolic;
 use belt_playground::task::Task;
 
 fn models_dir() -> PathBuf {
@@ -553,6 +554,25 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.ran), (6, 0));
     assert!(!lock.exists(), "the lock goes with the run");
+    // A lock names its process by id and start time: the live process 1 with the start time
+    // it has is a live writer, and with another one a writer that was killed (its id since
+    // reused), whose lock is taken over.
+    let stat = std::fs::read_to_string("/proc/1/stat").unwrap();
+    let start: u64 = stat[stat.rfind(')').unwrap() + 1..]
+        .split_whitespace()
+        .nth(19)
+        .unwrap()
+        .parse()
+        .unwrap();
+    std::fs::write(&lock, format!("1 {start}")).unwrap();
+    let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("another `belt eval` (process 1)"), "{e}");
+    std::fs::write(&lock, format!("1 {}", start + 1)).unwrap();
+    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+    assert_eq!((s.skipped, s.ran), (6, 0));
+    assert!(!lock.exists(), "the lock goes with the run");
     // A whole last record without its newline is kept (the newline is added), not cut.
     let unended = dir.path().join("unended.jsonl");
     std::fs::write(&unended, text.trim_end()).unwrap();
@@ -682,6 +702,26 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     std::fs::write(&inflated, format!("{v}\n")).unwrap();
     let e = read_records(&[&inflated]).unwrap_err().to_string();
     assert!(e.contains("line 1: 50 successes of 2 executions"), "{e}");
+    // A record's chain is the one its index names in Chain-k, and the index is within it.
+    let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
+    let index = v["chain_index"].as_u64().unwrap() as usize;
+    let other = &symbolic::chains(v["length"].as_u64().unwrap() as usize)[index + 1];
+    let other_name: Vec<_> = other.tasks.iter().map(|t| t.name()).collect();
+    v["chain_index"] = (index + 1).into();
+    std::fs::write(&inflated, format!("{v}\n")).unwrap();
+    let e = read_records(&[&inflated]).unwrap_err().to_string();
+    let named = format!(
+        "line 1: chain index {} of Chain-{} is {}, not {}",
+        index + 1,
+        v["length"],
+        other_name.join(","),
+        v["chain"].as_str().unwrap()
+    );
+    assert!(e.contains(&named), "{e}");
+    v["chain_index"] = 1_000_000.into();
+    std::fs::write(&inflated, format!("{v}\n")).unwrap();
+    let e = read_records(&[&inflated]).unwrap_err().to_string();
+    assert!(e.contains("chain index 1000000 is past the"), "{e}");
     let e = read_records(&[std::path::Path::new("/dev/zero")])
         .unwrap_err()
         .to_string();
