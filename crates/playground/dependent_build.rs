@@ -1,5 +1,5 @@
-//! An absolute runpath to MuJoCo for this crate's executables (see the shared file).
-#[path = "../playground/runpath.rs"]
+//! The build script of belt-eval and belt (their manifests' `build` key points here): an
+//! absolute runpath to MuJoCo for their executables (see runpath.rs).
 mod runpath;
 
 fn main() {

@@ -1,9 +1,0 @@
-//! An absolute runpath to MuJoCo for this crate's executables (see the shared file).
-#[path = "../playground/runpath.rs"]
-mod runpath;
-
-fn main() {
-    println!("cargo::rerun-if-changed=../playground/runpath.rs");
-    let manifest = std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_default();
-    runpath::emit(&std::path::Path::new(&manifest).join("../playground/link"));
-}
