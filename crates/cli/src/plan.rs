@@ -897,8 +897,10 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     }
     let rate = summary.pairs_per_hour().map_or(String::new(), |r| {
         format!(
-            " in {:.1} s on {} threads ({r:.0} pairs per hour)",
-            summary.seconds, summary.threads
+            " in {:.1} s on {} thread{} ({r:.0} pairs per hour)",
+            summary.seconds,
+            summary.threads,
+            if summary.threads == 1 { "" } else { "s" }
         )
     });
     println!(

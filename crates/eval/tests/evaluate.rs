@@ -459,6 +459,50 @@ fn cem_records_from_before_the_papers_refit_rule_are_not_resumed_into() {
 }
 
 #[test]
+fn an_evaluation_writes_the_same_records_on_one_thread_and_on_two() {
+    let m = models();
+    let dir = tempfile::tempdir().unwrap();
+    let methods = [
+        Method::parse("belt-sim:l2", 64.0).unwrap(),
+        Method::parse("cem-sim", 64.0).unwrap(),
+        Method::parse("chain-lmp", 64.0).unwrap(),
+    ];
+    let cfg = EvalConfig {
+        cem_iterations: 2,
+        ..small_eval(2)
+    };
+    let chains = select_chains(4, Some(3), 7);
+    let records = |threads: usize| {
+        let out = dir.path().join(format!("threads-{threads}.jsonl"));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let s = pool
+            .install(|| run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}))
+            .unwrap();
+        assert_eq!((s.ran, s.threads), (9, threads));
+        // Lines come in the order the pairs finished; wall times differ from run to run.
+        let mut lines: Vec<serde_json::Value> = std::fs::read_to_string(&out)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                let o = v.as_object_mut().unwrap();
+                o.remove("seconds");
+                o.remove("plan_seconds");
+                v
+            })
+            .collect();
+        lines.sort_by_key(|v| (v["method"].to_string(), v["chain_index"].as_u64()));
+        lines
+    };
+    let one = records(1);
+    assert_eq!(one.len(), 9);
+    assert_eq!(one, records(2));
+}
+
+#[test]
 fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let m = models();
     let dir = tempfile::tempdir().unwrap();
