@@ -23,7 +23,7 @@ if ! command -v python3 >/dev/null 2>&1 || ! python3 -m pip --version >/dev/null
   cat >&2 <<MSG
 error: 'python3 -m pip' is needed to install pyarrow ${PYARROW_VERSION} from PyPI (the test suite
 reads the play data with it). Install it (e.g. 'sudo apt-get install python3-pip'), then rerun:
-bash scripts/setup-pyarrow.sh   (or: make setup)
+bash scripts/setup-pyarrow.sh   (or: make setup-test)
 MSG
   exit 1
 fi

@@ -194,8 +194,8 @@ pub struct PlannerArgs {
     /// Edge durations in control steps, comma-separated.
     #[arg(long, default_value = "32,64,96", value_delimiter = ',')]
     durations: Vec<u32>,
-    /// TDC cutoff (control steps) of the `tdc` selector, and of eval methods without a
-    /// selector suffix [default: 64, the paper's].
+    /// Cutoff (control steps) of the `tdc` and `oracle` selectors, and of eval methods without
+    /// a selector suffix [default: 64, the paper's].
     #[arg(long)]
     d_cutoff: Option<f64>,
 }
@@ -369,18 +369,20 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         crate::refuse_writing_over_inputs("--out", out, &args.models.inputs())?;
     }
     let selector = SelectorKind::parse(&args.selector, args.planner.checked_d_cutoff()?)?;
-    if !matches!(selector, SelectorKind::Tdc { .. }) {
-        // Flags of the TDC selector's that this run does not use: say so, not nothing.
+    if matches!(selector, SelectorKind::L2 | SelectorKind::Uniform) {
+        // Flags of the cutoff rule (the `tdc` and `oracle` selectors) that this run does not
+        // use: say so, not nothing.
         if args.planner.d_cutoff.is_some() {
             eprintln!(
-                "note: --d-cutoff is the TDC selector's; --selector {} does not use it",
+                "note: --d-cutoff is the cutoff of the tdc and oracle selectors; --selector {} \
+                 does not use it",
                 args.selector
             );
         }
         if args.progress_first {
             eprintln!(
-                "note: --progress-first orders the nodes the TDC selector finds eligible; \
-                 --selector {} picks without cost, so it changes nothing",
+                "note: --progress-first orders the nodes the tdc and oracle selectors find \
+                 eligible; --selector {} picks without cost, so it changes nothing",
                 args.selector
             );
         }
@@ -447,13 +449,13 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-/// Writes `value` as pretty JSON to `path`, creating its folder.
+/// Writes `value` as pretty JSON to `path`, creating its folder; through a temporary file and
+/// a rename, so a killed run leaves the file whole or as it was.
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    Ok(belt_learn::data::write_json_atomic(path, value)?)
 }
 
 /// Arguments of `belt execute`.
@@ -949,7 +951,7 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
     };
     crate::create_folder(&args.out)?;
     let md = rep.markdown();
-    std::fs::write(args.out.join("report.md"), &md)?;
+    belt_learn::data::write_atomic(&args.out.join("report.md"), md.as_bytes())?;
     write_json(&args.out.join("report.json"), &rep)?;
     belt_eval::report::bias_figure(&rep, &args.out.join("bias.png"))?;
     belt_eval::report::bias_figure(&rep, &args.out.join("bias.svg"))?;

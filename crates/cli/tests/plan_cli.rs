@@ -59,6 +59,31 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     let v = last_json(&out);
     assert_eq!(v["nodes"], 51);
     assert_eq!(v["chain"], "open_drawer,close_drawer");
+    // The cutoff rule's flags are noted as unused only by selectors that do not use them:
+    // the oracle selector is the cutoff rule over the environment's own distance.
+    for (selector, unused) in [("oracle", false), ("tdc", false), ("l2", true)] {
+        let other = tmp.path().join(format!("plan-{selector}.json"));
+        let out = belt(&[
+            "plan",
+            "--chain",
+            "open_drawer",
+            "--model",
+            "task",
+            "--samples",
+            "10",
+            "--selector",
+            selector,
+            "--d-cutoff",
+            "32",
+            "--progress-first",
+            "--out",
+            other.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{selector}: {}", stderr(&out));
+        let err = stderr(&out);
+        assert_eq!(err.contains("does not use it"), unused, "{selector}: {err}");
+        assert_eq!(err.contains("changes nothing"), unused, "{selector}: {err}");
+    }
     let trace = tmp.path().join("trace.json");
     let out = belt(&[
         "execute",
