@@ -720,10 +720,9 @@ enum LastLine {
 }
 
 /// What makes a parsed record one that `belt eval` cannot have written, if anything: a method
-/// it does not know, a chain that is not `length` known tasks, more successes than executions.
-///
-/// `chains` holds Chain-k by length, enumerated once per length met: a record's chain must be
-/// the one its index names.
+/// it does not know, a chain that is not `length` known tasks, more successes than executions,
+/// a chain that is not the one its index names in Chain-k. `chains` holds Chain-k by length,
+/// enumerated once per length met.
 fn record_problem(
     r: &EvalRecord,
     chains: &mut BTreeMap<usize, Vec<symbolic::Chain>>,
