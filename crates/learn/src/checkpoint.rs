@@ -253,6 +253,27 @@ pub(crate) fn read_hashed_bytes(path: &Path, expected: &str, config_name: &str) 
     Ok(bytes)
 }
 
+/// Whether `dir` holds a whole final model of `step`: its config file (`files.1`) records
+/// that step and its weights file (`files.0`) has the hash the config records. A rerun of a
+/// finished training run trains nothing and leaves such a model as it is, so its bytes (and
+/// the wall time it records) do not change.
+pub(crate) fn final_model_at(dir: &Path, files: (&str, &str), step: usize) -> bool {
+    let Some(cfg) = std::fs::read_to_string(dir.join(files.1))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    else {
+        return false;
+    };
+    let recorded = cfg.get("step").and_then(serde_json::Value::as_u64);
+    let hash = cfg.get("weights_hash").and_then(serde_json::Value::as_str);
+    match (recorded, hash) {
+        (Some(s), Some(hash)) if s == step as u64 => {
+            read_hashed_bytes(&dir.join(files.0), hash, files.1).is_ok()
+        }
+        _ => false,
+    }
+}
+
 /// Loads a safetensors file into candle tensors (CPU).
 pub(crate) fn load_tensors(path: &Path) -> Result<HashMap<String, Tensor>> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;

@@ -1273,6 +1273,15 @@ pub fn train_on_data(
         last_good
             .clone()
             .unwrap_or_else(|| out_dir.join(POLICY_DIR))
+    } else if step == start_step
+        && checkpoint::final_model_at(
+            &out_dir.join(POLICY_DIR),
+            (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
+            step,
+        )
+    {
+        // A finished run rerun: its final model stands as written.
+        out_dir.join(POLICY_DIR)
     } else {
         let dir = out_dir.join(POLICY_DIR);
         let mut weights = match &ema {
