@@ -234,6 +234,11 @@ enum TrainWhat {
         /// episodes are pooled.
         #[arg(long, value_delimiter = ',', required = true, value_parser = crate::data_folder)]
         data: Vec<PathBuf>,
+        /// A Play-GCBC policy folder to start the decoder from, in place of the
+        /// configuration's `init_decoder` (e.g. a GCBC trained into another folder than the
+        /// one models/train-lmp.toml names).
+        #[arg(long)]
+        init_decoder: Option<PathBuf>,
         #[command(flatten)]
         common: TrainCommon,
     },
@@ -310,8 +315,16 @@ pub fn train(args: &TrainArgs) -> Result<()> {
                 )
             })
         }
-        TrainWhat::Policy { arch, data, common } => {
-            let cfg = policy_config(*arch, common)?;
+        TrainWhat::Policy {
+            arch,
+            data,
+            init_decoder,
+            common,
+        } => {
+            let mut cfg = policy_config(*arch, common)?;
+            if let Some(dir) = init_decoder {
+                cfg.init_decoder = Some(dir.clone());
+            }
             let out = &common.out;
             let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
             let names = || {
