@@ -33,7 +33,9 @@
 # SMALL=1 is the same recipe at toy scale, every step of it (about a minute on 2 cores; the
 # models learn little; `make test` runs it): 10 minutes of play, one corrective round of 40
 # episodes, 200 steps for every training run (GCBC_STEPS 400), 300 rollouts; each of those
-# can still be set. Without SMALL the training lengths are models/train-*.toml's.
+# can still be set (STEPS=... every training run's length, ROLLOUTS=... the size of D_pi).
+# Without SMALL or STEPS the training lengths are models/train-*.toml's. Relative WORK and
+# MODELS paths are from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${WORK:-out}
