@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{LayoutInfo, fnv1a64, write_json_atomic};
+use crate::data::{LayoutInfo, fnv1a64_hex, write_json_atomic};
 use crate::error::{LearnError, Result, io_err};
 use crate::model::ModelDims;
 use crate::train::TrainConfig;
@@ -241,7 +241,7 @@ pub(crate) fn read_weights_bytes(dir: &Path, cfg: &CheckpointConfig) -> Result<V
 /// config file `config_name` next to it).
 pub(crate) fn read_hashed_bytes(path: &Path, expected: &str, config_name: &str) -> Result<Vec<u8>> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
-    let hash = format!("{:016x}", fnv1a64(&bytes));
+    let hash = fnv1a64_hex(&bytes);
     if hash != expected {
         return Err(LearnError::CorruptCheckpoint {
             path: path.to_path_buf(),
@@ -253,11 +253,25 @@ pub(crate) fn read_hashed_bytes(path: &Path, expected: &str, config_name: &str) 
     Ok(bytes)
 }
 
+/// Writes a run's final model into `dir` with `write`, unless the run trained nothing
+/// (`step == start_step`: a finished run rerun) and `dir` already holds that step's whole
+/// model, which then stands as written: its bytes, and the wall time it records, do not
+/// change. `files` = (weights, config) file names. Returns `dir`.
+pub(crate) fn write_final_model(
+    dir: PathBuf,
+    files: (&str, &str),
+    (step, start_step): (usize, usize),
+    write: impl FnOnce(&Path) -> Result<()>,
+) -> Result<PathBuf> {
+    if step != start_step || !final_model_at(&dir, files, step) {
+        write(&dir)?;
+    }
+    Ok(dir)
+}
+
 /// Whether `dir` holds a whole final model of `step`: its config file (`files.1`) records
-/// that step and its weights file (`files.0`) has the hash the config records. A rerun of a
-/// finished training run trains nothing and leaves such a model as it is, so its bytes (and
-/// the wall time it records) do not change.
-pub(crate) fn final_model_at(dir: &Path, files: (&str, &str), step: usize) -> bool {
+/// that step and its weights file (`files.0`) has the hash the config records.
+fn final_model_at(dir: &Path, files: (&str, &str), step: usize) -> bool {
     let Some(cfg) = std::fs::read_to_string(dir.join(files.1))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
@@ -320,7 +334,7 @@ pub(crate) fn write_checkpoint_files<C: Serialize>(
     let wpath = tmp.join(files.0);
     candle_core::safetensors::save(weights, &wpath)?;
     let bytes = std::fs::read(&wpath).map_err(io_err(&wpath))?;
-    set_hash(cfg, format!("{:016x}", fnv1a64(&bytes)));
+    set_hash(cfg, fnv1a64_hex(&bytes));
     if let Some(o) = optim {
         candle_core::safetensors::save(o, tmp.join(OPTIM_FILE))?;
     }

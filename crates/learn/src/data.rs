@@ -109,7 +109,7 @@ fn install_data_file(path: &Path) -> Result<String> {
     let tmp = partial_path(path);
     let bytes = std::fs::read(&tmp).map_err(io_err(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io_err(path))?;
-    Ok(format!("{:016x}", fnv1a64(&bytes)))
+    Ok(fnv1a64_hex(&bytes))
 }
 
 /// Writes `bytes` to `path` through `<name>.partial` beside it and a rename, so a killed
@@ -138,6 +138,12 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
     h
+}
+
+/// [`fnv1a64`] as the 16 hex digits that sidecars and model configurations record
+/// (`data_hash`, `weights_hash`).
+pub fn fnv1a64_hex(bytes: &[u8]) -> String {
+    format!("{:016x}", fnv1a64(bytes))
 }
 
 fn column_names(meta: &PlayMeta) -> Vec<String> {
@@ -432,7 +438,7 @@ impl PlayData {
         validate_meta(&sidecar.meta)?;
         let path = dir.join(&sidecar.data_file);
         let bytes = std::fs::read(&path).map_err(io_err(&path))?;
-        let hash = format!("{:016x}", fnv1a64(&bytes));
+        let hash = fnv1a64_hex(&bytes);
         if hash != sidecar.data_hash {
             return Err(LearnError::DataHash {
                 path,
@@ -890,7 +896,7 @@ impl RolloutData {
             })?;
         let path = dir.join(ROLLOUT_DATA_FILE);
         let bytes = std::fs::read(&path).map_err(io_err(&path))?;
-        let hash = format!("{:016x}", fnv1a64(&bytes));
+        let hash = fnv1a64_hex(&bytes);
         if hash != sidecar.data_hash {
             return Err(LearnError::DataHash {
                 path,

@@ -1200,15 +1200,13 @@ fn train_dynamics(
     }
     let model_dir = if interrupted {
         last_good.unwrap_or_else(|| out_dir.join(kind.dir_name()))
-    } else if step == start_step
-        && crate::checkpoint::final_model_at(&out_dir.join(kind.dir_name()), kind.files(), step)
-    {
-        // A finished run rerun: its final model stands as written.
-        out_dir.join(kind.dir_name())
     } else {
-        let dir = out_dir.join(kind.dir_name());
-        save(&net, &adam, &dir, false, step, m, &acc, &mut base)?;
-        dir
+        checkpoint::write_final_model(
+            out_dir.join(kind.dir_name()),
+            kind.files(),
+            (step, start_step),
+            |dir| save(&net, &adam, dir, false, step, m, &acc, &mut base),
+        )?
     };
     let wall_s = start.elapsed().as_secs_f64();
     Ok(DynamicsTrainReport {

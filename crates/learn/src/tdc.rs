@@ -819,19 +819,13 @@ pub fn train_tdc(
     }
     let tdc_dir = if interrupted {
         last_good.unwrap_or_else(|| out_dir.join(TDC_DIR))
-    } else if step == start_step
-        && checkpoint::final_model_at(
-            &out_dir.join(TDC_DIR),
-            (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE),
-            step,
-        )
-    {
-        // A finished run rerun: its final model stands as written.
-        out_dir.join(TDC_DIR)
     } else {
-        let dir = out_dir.join(TDC_DIR);
-        save(&net, &adam, &dir, false, step, m, &acc, &mut base)?;
-        dir
+        checkpoint::write_final_model(
+            out_dir.join(TDC_DIR),
+            (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE),
+            (step, start_step),
+            |dir| save(&net, &adam, dir, false, step, m, &acc, &mut base),
+        )?
     };
     let wall_s = start.elapsed().as_secs_f64();
     Ok(TdcTrainReport {

@@ -1273,31 +1273,27 @@ pub fn train_on_data(
         last_good
             .clone()
             .unwrap_or_else(|| out_dir.join(POLICY_DIR))
-    } else if step == start_step
-        && checkpoint::final_model_at(
-            &out_dir.join(POLICY_DIR),
-            (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
-            step,
-        )
-    {
-        // A finished run rerun: its final model stands as written.
-        out_dir.join(POLICY_DIR)
     } else {
-        let dir = out_dir.join(POLICY_DIR);
-        let mut weights = match &ema {
-            Some(e) => e.weights(&model.params.vars),
-            None => model.tensors(),
-        };
-        weights.extend(norm.tensors()?);
-        base_cfg.step = step;
-        base_cfg.metrics = CheckpointMetrics {
-            train_loss: last_train,
-            val_loss: last_val,
-            wall_s: prior_wall + start.elapsed().as_secs_f64(),
-            interval: Interval::default(),
-        };
-        checkpoint::write_checkpoint(&dir, &mut base_cfg, &weights, None)?;
-        dir
+        checkpoint::write_final_model(
+            out_dir.join(POLICY_DIR),
+            (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
+            (step, start_step),
+            |dir| {
+                let mut weights = match &ema {
+                    Some(e) => e.weights(&model.params.vars),
+                    None => model.tensors(),
+                };
+                weights.extend(norm.tensors()?);
+                base_cfg.step = step;
+                base_cfg.metrics = CheckpointMetrics {
+                    train_loss: last_train,
+                    val_loss: last_val,
+                    wall_s: prior_wall + start.elapsed().as_secs_f64(),
+                    interval: Interval::default(),
+                };
+                checkpoint::write_checkpoint(dir, &mut base_cfg, &weights, None)
+            },
+        )?
     };
     let wall_s = start.elapsed().as_secs_f64();
     Ok(TrainReport {
