@@ -2,6 +2,7 @@
 
 use anyhow::{Result, bail};
 use belt_playground::symbolic::{self, chains};
+use belt_playground::task::Task;
 use clap::Args;
 
 /// Arguments of `belt chains`.
@@ -36,8 +37,7 @@ pub fn run(args: &ChainsArgs) -> Result<()> {
     let all = chains(args.length);
     if args.list {
         for c in &all {
-            let names: Vec<&str> = c.tasks.iter().map(|t| t.name()).collect();
-            println!("{}", names.join(","));
+            println!("{}", Task::join_names(&c.tasks));
         }
     }
     if args.json {

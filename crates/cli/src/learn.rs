@@ -554,11 +554,7 @@ fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bo
         "model": bench.model, "arch": format!("{:?}", policy.config().train.arch).to_lowercase(),
         "config": cfg, "state_names": names, "action_names": ACTION_NAMES, "trials": traces,
     });
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let bytes = serde_json::to_vec(&file).with_context(|| format!("writing {}", out.display()))?;
-    belt_learn::data::write_atomic(out, &bytes)?;
+    crate::write_output(out, &serde_json::to_vec(&file)?)?;
 
     let mut summary = std::collections::BTreeMap::new();
     for task in &tasks {

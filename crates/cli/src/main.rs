@@ -137,6 +137,16 @@ pub(crate) fn data_folder(s: &str) -> std::result::Result<std::path::PathBuf, St
     Ok(s.into())
 }
 
+/// Writes `bytes` to the output file `path`, creating its folder; through a temporary file
+/// and a rename, so a killed run leaves the file whole or as it was.
+pub(crate) fn write_output(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
+    }
+    Ok(belt_learn::data::write_atomic(path, bytes)?)
+}
+
 /// Creates the output folder `dir` (and its parents); a file in its place is named as such.
 pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
     if dir.is_file() {

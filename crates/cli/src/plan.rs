@@ -449,13 +449,9 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-/// Writes `value` as pretty JSON to `path`, creating its folder; through a temporary file and
-/// a rename, so a killed run leaves the file whole or as it was.
+/// Writes `value` as pretty JSON to `path` ([`crate::write_output`]).
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    Ok(belt_learn::data::write_json_atomic(path, value)?)
+    crate::write_output(path, serde_json::to_string_pretty(value)?.as_bytes())
 }
 
 /// Arguments of `belt execute`.
@@ -951,7 +947,7 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
     };
     crate::create_folder(&args.out)?;
     let md = rep.markdown();
-    belt_learn::data::write_atomic(&args.out.join("report.md"), md.as_bytes())?;
+    crate::write_output(&args.out.join("report.md"), md.as_bytes())?;
     write_json(&args.out.join("report.json"), &rep)?;
     belt_eval::report::bias_figure(&rep, &args.out.join("bias.png"))?;
     belt_eval::report::bias_figure(&rep, &args.out.join("bias.svg"))?;

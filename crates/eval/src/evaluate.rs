@@ -163,9 +163,11 @@ impl Method {
             Some("l2") => SelectorKind::L2,
             Some("uniform") => SelectorKind::Uniform,
             Some(t) => {
-                let cutoff = |prefix: &str| t.strip_prefix(prefix).and_then(|d| d.parse().ok());
-                let cutoff =
-                    |prefix: &str| cutoff(prefix).filter(|d: &f64| d.is_finite() && *d > 0.0);
+                let cutoff = |prefix: &str| {
+                    t.strip_prefix(prefix)
+                        .and_then(|d| d.parse::<f64>().ok())
+                        .filter(|d| d.is_finite() && *d > 0.0)
+                };
                 if let Some(d_cutoff) = cutoff("tdc") {
                     SelectorKind::Tdc { d_cutoff }
                 } else if let Some(d_cutoff) = cutoff("oracle") {
@@ -760,18 +762,15 @@ fn record_problem(
             all.len(),
             r.length
         )),
-        Some(c) if tasks.into_iter().flatten().ne(c.tasks.iter().copied()) => Some(format!(
-            "chain index {} of Chain-{} is {}, not {}",
-            r.chain_index,
-            r.length,
-            c.tasks
-                .iter()
-                .map(|t| t.name())
-                .collect::<Vec<_>>()
-                .join(","),
-            r.chain
-        )),
-        Some(_) => None,
+        Some(c) => {
+            let named = Task::join_names(&c.tasks);
+            (named != r.chain).then(|| {
+                format!(
+                    "chain index {} of Chain-{} is {named}, not {}",
+                    r.chain_index, r.length, r.chain
+                )
+            })
+        }
     }
 }
 

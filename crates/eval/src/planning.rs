@@ -230,7 +230,7 @@ impl GoalBank {
             .flatten()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        format!("{:016x}", belt_learn::data::fnv1a64(&bits))
+        belt_learn::data::fnv1a64_hex(&bits)
     }
 
     /// Draws `count` states uniformly from the rows of a D_π folder (or of play data).
@@ -359,7 +359,7 @@ impl GoalBank {
             })?;
         }
         // A killed run leaves the old bank whole.
-        crate::resume::write_atomic(path, text.as_bytes())
+        Ok(belt_learn::data::write_atomic(path, text.as_bytes())?)
     }
 }
 
@@ -527,7 +527,7 @@ impl ChainProblem {
         if tasks.is_empty() || starts.is_empty() {
             return Err(EvalError::Parameter {
                 name: "chain",
-                value: tasks.iter().map(|t| t.name()).collect::<Vec<_>>().join(","),
+                value: Task::join_names(&tasks),
                 accepted: "a non-empty chain that some reset state admits (see `belt chains`)",
             });
         }
@@ -539,11 +539,7 @@ impl ChainProblem {
 
     /// Task names joined by commas.
     pub fn name(&self) -> String {
-        self.tasks
-            .iter()
-            .map(|t| t.name())
-            .collect::<Vec<_>>()
-            .join(",")
+        Task::join_names(&self.tasks)
     }
 
     /// The chain detector.

@@ -22,6 +22,7 @@
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
+use belt_learn::data::write_atomic;
 use belt_playground::Playground;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -59,12 +60,6 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// Writes `bytes` to `path` through a temporary file and a rename (belt-learn's
-/// [`belt_learn::data::write_atomic`], with this crate's error).
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    Ok(belt_learn::data::write_atomic(path, bytes)?)
 }
 
 pub(crate) use belt_learn::checkpoint::differing_fields;
@@ -209,7 +204,7 @@ impl PartialDir {
         })?;
         let mut bytes = belt_learn::data::fnv1a64(&body).to_le_bytes().to_vec();
         bytes.extend_from_slice(&body);
-        write_atomic(&path, &bytes)
+        Ok(write_atomic(&path, &bytes)?)
     }
 
     /// Removes the folder; call once the output is complete. It is renamed first, so a kill

@@ -107,6 +107,12 @@ impl Task {
         }
     }
 
+    /// The names of `tasks` joined by commas: how a chain is written on the command line
+    /// (`--chain`), in plans and in results records.
+    pub fn join_names(tasks: &[Task]) -> String {
+        tasks.iter().map(|t| t.name()).collect::<Vec<_>>().join(",")
+    }
+
     /// Position in [`Task::ALL`] (0..18), e.g. for one-hot encodings.
     pub const fn index(self) -> usize {
         self as usize
