@@ -70,12 +70,17 @@ impl ModelArgs {
     /// Every model these flags name, as (what, path): the files and folders a run may read.
     fn inputs(&self) -> Vec<(&'static str, PathBuf)> {
         vec![
-            ("the policy folder", self.policy_dir()),
+            self.policy_input(),
             ("the TDC folder", self.tdc.clone()),
             ("the goal samples", self.goals.clone()),
             ("the task model folder", self.task_model.clone()),
             ("the action model folder", self.action_model.clone()),
         ]
+    }
+
+    /// The policy folder as one of [`ModelArgs::inputs`].
+    fn policy_input(&self) -> (&'static str, PathBuf) {
+        ("the policy folder", self.policy_dir())
     }
 
     /// The policy folder: `--policy`, or the shipped GCBC.
@@ -548,10 +553,11 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     }
     if let Some(t) = &args.trace {
         // Without replanning, execute reads the plan and its policy only.
-        let mut inputs = model_args.inputs();
-        if args.replan == 0 {
-            inputs.truncate(1);
-        }
+        let mut inputs = if args.replan == 0 {
+            vec![model_args.policy_input()]
+        } else {
+            model_args.inputs()
+        };
         inputs.insert(0, ("the plan being executed", args.plan.clone()));
         crate::refuse_writing_over_inputs("--trace", t, &inputs)?;
     }

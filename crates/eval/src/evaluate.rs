@@ -977,13 +977,34 @@ fn settings_differ(have: &serde_json::Value, want: &serde_json::Value) -> Option
     (have != want).then(|| crate::resume::differing_fields(&have, &want))
 }
 
-/// `<results>.lock`, holding the writer's process id and its start time while [`run_eval`]
-/// appends: two runs into one file would both run the missing pairs and write them twice. A
-/// lock whose process is gone (a killed run) is taken over, and so is one whose process id
-/// now names a process started at another time (the id reused since the kill, or since a
-/// reboot). Without `/proc` to tell, a lock must be removed by hand.
+/// `<results>.lock`, held while [`run_eval`] appends: two runs into one file would both run
+/// the missing pairs and write them twice. The hold is an advisory lock on the file
+/// ([`std::fs::File::try_lock`], `flock` on Unix), which the kernel drops when the process
+/// ends however it ends, so a killed run's lock is free to the next run without any guess
+/// about whether its process still runs. The file also names the holder's process id, for
+/// the message a second run gets, and is removed when the run ends.
 struct ResultsLock {
     path: std::path::PathBuf,
+    /// The locked file; closing it releases the lock.
+    _file: std::fs::File,
+}
+
+/// Whether `file` (open) is the file now at `path`: a run that ends removes its lock file, so
+/// a second run may have opened and locked the removed one.
+#[cfg(unix)]
+fn same_file(file: &std::fs::File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => (a.dev(), a.ino()) == (b.dev(), b.ino()),
+        _ => false,
+    }
+}
+
+/// Elsewhere the lock file is not removed between runs (see [`ResultsLock`]'s drop), so the
+/// file opened is the file at the path.
+#[cfg(not(unix))]
+fn same_file(_file: &std::fs::File, path: &Path) -> bool {
+    path.is_file()
 }
 
 impl ResultsLock {
@@ -993,38 +1014,12 @@ impl ResultsLock {
         std::path::PathBuf::from(name)
     }
 
-    /// The text a lock holds: this process's id, then its start time where `/proc` gives it.
-    fn text() -> String {
-        let pid = std::process::id();
-        match process_start_time(pid) {
-            Some(start) => format!("{pid} {start}"),
-            None => pid.to_string(),
-        }
-    }
-
-    /// The lock's holder (its process id, as written) and whether that process still runs.
-    /// A lock of an older build holds the id alone and is judged by it.
-    fn holder(path: &Path) -> (String, bool) {
-        let text = std::fs::read_to_string(path).unwrap_or_default();
-        let mut fields = text.split_whitespace();
-        let holder = fields.next().unwrap_or_default().to_string();
-        let pid = holder.parse::<u32>().ok();
-        let started = fields.next().and_then(|s| s.parse::<u64>().ok());
-        let proc = Path::new("/proc");
-        let alive = match pid {
-            Some(pid) if proc.is_dir() => match started {
-                Some(start) => process_start_time(pid) == Some(start),
-                None => proc.join(pid.to_string()).exists(),
-            },
-            _ => !proc.is_dir(),
-        };
-        (holder, alive)
-    }
-
-    /// Whether a live `belt eval` holds the lock of `results`.
+    /// Whether a running `belt eval` holds the lock of `results`.
     fn held(results: &Path) -> bool {
-        let path = Self::path_of(results);
-        path.is_file() && Self::holder(&path).1
+        let Ok(f) = std::fs::File::open(Self::path_of(results)) else {
+            return false;
+        };
+        matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock))
     }
 
     fn acquire(results: &Path) -> Result<Self> {
@@ -1033,52 +1028,53 @@ impl ResultsLock {
             path: path.clone(),
             source,
         };
-        for _ in 0..2 {
-            match OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(mut f) => {
-                    write!(f, "{}", Self::text()).map_err(io)?;
-                    return Ok(Self { path });
+        for _ in 0..8 {
+            let mut file = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(io)?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                    let holder = match holder.trim() {
+                        "" => String::new(),
+                        pid => format!(" (process {pid})"),
+                    };
+                    return Err(EvalError::OtherRun {
+                        path: results.to_path_buf(),
+                        reason: format!(
+                            "another `belt eval`{holder} is writing it (it holds the lock on \
+                             {}); wait for it to finish or give another --out",
+                            path.display()
+                        ),
+                    });
                 }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let (holder, alive) = Self::holder(&path);
-                    if alive {
-                        return Err(EvalError::OtherRun {
-                            path: results.to_path_buf(),
-                            reason: format!(
-                                "another `belt eval` (process {}) is writing it (its lock is {}); \
-                                 wait for it to finish, give another --out, or remove the lock \
-                                 if that process is gone",
-                                holder,
-                                path.display()
-                            ),
-                        });
-                    }
-                    // The writer is gone (killed): its lock goes too.
-                    std::fs::remove_file(&path).map_err(io)?;
-                }
-                Err(e) => return Err(io(e)),
+                Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
             }
+            if !same_file(&file, &path) {
+                // Locked the file of a run that ended and removed it: open the new one.
+                continue;
+            }
+            file.set_len(0).map_err(io)?;
+            write!(file, "{}", std::process::id()).map_err(io)?;
+            return Ok(Self { path, _file: file });
         }
         Err(EvalError::OtherRun {
             path: results.to_path_buf(),
-            reason: format!("its lock {} keeps coming back", path.display()),
+            reason: format!("its lock {} keeps being replaced", path.display()),
         })
     }
 }
 
-/// When process `pid` started, in clock ticks since boot (field 22 of `/proc/<pid>/stat`), or
-/// `None` where there is no such process or no `/proc`. A process id and its start time name
-/// one process; the id alone may be reused.
-fn process_start_time(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The command name (field 2) is in parentheses and may hold spaces and parentheses;
-    // the fields after its last `)` start at field 3.
-    let rest = &stat[stat.rfind(')')? + 1..];
-    rest.split_whitespace().nth(22 - 3)?.parse().ok()
-}
-
 impl Drop for ResultsLock {
     fn drop(&mut self) {
+        // Removed while still locked (the file closes after this), so a run that opens the
+        // removed file and locks it sees that it is no longer the file at the path.
+        #[cfg(unix)]
         let _ = std::fs::remove_file(&self.path);
     }
 }

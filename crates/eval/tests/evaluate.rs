@@ -585,35 +585,31 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &partial, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.unchecked, s.partly_checked), (6, 0, 6));
     assert_eq!(s.unrecorded, ["goals_hash"]);
-    // While another live process holds the file's lock, a run is refused and the file left
-    // as it is; a lock whose process is gone (a killed run) is taken over.
+    // While another run holds the file's lock, a run is refused and the file left as it is.
+    // A lock file that no process holds (a killed run's) is taken over, and removed when the
+    // run ends.
     let lock = dir.path().join("results.jsonl.lock");
-    std::fs::write(&lock, "1").unwrap();
+    let holder = std::fs::File::create(&lock).unwrap();
+    std::fs::write(&lock, "4242").unwrap();
+    holder.try_lock().unwrap();
     let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {})
         .unwrap_err()
         .to_string();
-    assert!(e.contains("another `belt eval` (process 1)"), "{e}");
+    assert!(e.contains("another `belt eval` (process 4242)"), "{e}");
     assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
-    std::fs::write(&lock, u32::MAX.to_string()).unwrap();
-    let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
-    assert_eq!((s.skipped, s.ran), (6, 0));
-    assert!(!lock.exists(), "the lock goes with the run");
-    // A lock names its process by id and start time: the live process 1 with the start time
-    // it has is a live writer, and with another one a writer that was killed (its id since
-    // reused), whose lock is taken over.
-    let stat = std::fs::read_to_string("/proc/1/stat").unwrap();
-    let start: u64 = stat[stat.rfind(')').unwrap() + 1..]
-        .split_whitespace()
-        .nth(19)
-        .unwrap()
-        .parse()
-        .unwrap();
-    std::fs::write(&lock, format!("1 {start}")).unwrap();
-    let e = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {})
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("another `belt eval` (process 1)"), "{e}");
-    std::fs::write(&lock, format!("1 {}", start + 1)).unwrap();
+    let (records_held, notes) = read_records_noting(&[&out]).unwrap();
+    assert_eq!(records_held.len(), 6);
+    assert!(
+        notes.iter().any(|n| n.contains("still writing it")),
+        "{notes:?}"
+    );
+    drop(holder);
+    assert!(lock.exists(), "a killed run leaves its lock file");
+    let (_, notes) = read_records_noting(&[&out]).unwrap();
+    assert!(
+        !notes.iter().any(|n| n.contains("still writing it")),
+        "{notes:?}"
+    );
     let s = run_eval(&methods, &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
     assert_eq!((s.skipped, s.ran), (6, 0));
     assert!(!lock.exists(), "the lock goes with the run");
