@@ -253,6 +253,118 @@ pub(crate) fn read_hashed_bytes(path: &Path, expected: &str, config_name: &str) 
     Ok(bytes)
 }
 
+/// How many training checkpoints a run keeps: the newest.
+const KEEP_CHECKPOINTS: usize = 2;
+
+/// The checkpoint side of a training loop, the same for every trainer: when it evaluates and
+/// when it writes a training checkpoint (every `eval_every` / `checkpoint_every` steps, at
+/// the last step, and a checkpoint when the loop is told to stop), which checkpoints stand
+/// (the newest [`KEEP_CHECKPOINTS`]), and what the run's model is when it ends. Each
+/// trainer gives the writing itself, as a closure over the folder to write.
+#[derive(Debug)]
+pub(crate) struct Checkpoints {
+    root: PathBuf,
+    steps: usize,
+    eval_every: usize,
+    checkpoint_every: usize,
+    start_step: usize,
+    last_saved: usize,
+    last_good: Option<PathBuf>,
+}
+
+impl Checkpoints {
+    /// The checkpoints under `root` of a run of `steps` steps that evaluates every
+    /// `eval_every` and checkpoints every `checkpoint_every` (both positive, as the
+    /// trainers' configurations check), starting at `start_step`: from the checkpoint
+    /// `resumed` where it resumed.
+    pub(crate) fn new(
+        root: PathBuf,
+        (steps, eval_every, checkpoint_every): (usize, usize, usize),
+        start_step: usize,
+        resumed: Option<PathBuf>,
+    ) -> Self {
+        Self {
+            root,
+            steps,
+            eval_every,
+            checkpoint_every,
+            start_step,
+            last_saved: start_step,
+            last_good: resumed,
+        }
+    }
+
+    /// The newest whole checkpoint: the last one written, or the one resumed from.
+    pub(crate) fn last_good(&self) -> Option<&Path> {
+        self.last_good.as_deref()
+    }
+
+    /// Whether the loop evaluates after `step` steps.
+    pub(crate) fn eval_due(&self, step: usize) -> bool {
+        step % self.eval_every == 0 || step == self.steps
+    }
+
+    /// After `step` steps: writes that step's training checkpoint with `write` when one is
+    /// due or the loop is to `stop`.
+    pub(crate) fn after_step(
+        &mut self,
+        step: usize,
+        stop: bool,
+        write: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<()> {
+        if step % self.checkpoint_every == 0 || step == self.steps || stop {
+            self.write(step, write)?;
+        }
+        Ok(())
+    }
+
+    /// Whether a loop that ended after `step` steps stopped before its last.
+    pub(crate) fn interrupted(&self, step: usize) -> bool {
+        step < self.steps
+    }
+
+    /// After the loop ended at `step`: writes that step's training checkpoint with `write`
+    /// unless it stands (written by [`Checkpoints::after_step`], or resumed from by a run
+    /// that had nothing left to train).
+    pub(crate) fn write_last(
+        &mut self,
+        step: usize,
+        write: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<()> {
+        if self.last_saved != step || self.last_good.is_none() {
+            self.write(step, write)?;
+        }
+        Ok(())
+    }
+
+    /// The run's model after [`Checkpoints::write_last`]: the last checkpoint of a run that
+    /// was interrupted, else `final_dir` as [`write_final_model`] leaves it.
+    pub(crate) fn model_dir(
+        self,
+        step: usize,
+        final_dir: PathBuf,
+        files: (&str, &str),
+        write: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<PathBuf> {
+        if self.interrupted(step) {
+            return Ok(self.last_good.unwrap_or(final_dir));
+        }
+        write_final_model(final_dir, files, (step, self.start_step), write)
+    }
+
+    fn write(&mut self, step: usize, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+        let dir = step_dir(&self.root, step);
+        write(&dir)?;
+        let all = list_checkpoints(&self.root)?;
+        for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
+            std::fs::remove_dir_all(old).map_err(io_err(old))?;
+        }
+        self.last_good = Some(dir);
+        self.last_saved = step;
+        Ok(())
+    }
+}
+
 /// Writes a run's final model into `dir` with `write`, unless the run trained nothing
 /// (`step == start_step`: a finished run rerun) and `dir` already holds that step's whole
 /// model, which then stands as written: its bytes, and the wall time it records, do not
@@ -454,6 +566,61 @@ pub fn differing_fields(a: &serde_json::Value, b: &serde_json::Value) -> String 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The steps of the checkpoint folders under `root`.
+    fn steps_under(root: &Path) -> Vec<usize> {
+        list_checkpoints(root)
+            .unwrap()
+            .into_iter()
+            .map(|(s, _)| s)
+            .collect()
+    }
+
+    #[test]
+    fn the_checkpoint_schedule_keeps_the_newest_two_and_names_the_runs_model() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join("checkpoints");
+        let write = |dir: &Path| std::fs::create_dir_all(dir).map_err(io_err(dir));
+        // 10 steps, evaluating every 4 and checkpointing every 3.
+        let mut c = Checkpoints::new(root.clone(), (10, 4, 3), 0, None);
+        let evals: Vec<usize> = (1..=10).filter(|&s| c.eval_due(s)).collect();
+        assert_eq!(evals, [4, 8, 10]);
+        for step in 1..=7 {
+            c.after_step(step, step == 7, write).unwrap();
+        }
+        // Steps 3 and 6 were due, 7 was told to stop; the newest two stand.
+        assert_eq!(steps_under(&root), [6, 7]);
+        assert_eq!(c.last_good(), Some(step_dir(&root, 7).as_path()));
+        c.write_last(7, |_| panic!("step 7 stands")).unwrap();
+        assert!(c.interrupted(7));
+        let final_dir = tmp.path().join("model");
+        let dir = c
+            .model_dir(7, final_dir.clone(), ("w", "c"), |_| panic!("interrupted"))
+            .unwrap();
+        assert_eq!(dir, step_dir(&root, 7));
+        // Resumed at 7 and run to the end: 9 is due, 10 is the last step.
+        let mut c = Checkpoints::new(root.clone(), (10, 4, 3), 7, Some(dir));
+        for step in 8..=10 {
+            c.after_step(step, false, write).unwrap();
+        }
+        assert_eq!(steps_under(&root), [9, 10]);
+        c.write_last(10, |_| panic!("step 10 stands")).unwrap();
+        assert!(!c.interrupted(10));
+        let dir = c
+            .model_dir(10, final_dir.clone(), ("w", "c"), write)
+            .unwrap();
+        assert_eq!(dir, final_dir);
+        assert!(final_dir.is_dir());
+        // A finished run rerun trains nothing and writes no checkpoint over the one it
+        // resumed from; one that has none to stand for its last step writes it.
+        let mut c = Checkpoints::new(root.clone(), (10, 4, 3), 10, Some(step_dir(&root, 10)));
+        c.write_last(10, |_| panic!("resumed from step 10"))
+            .unwrap();
+        let other = tmp.path().join("other");
+        let mut c = Checkpoints::new(other.clone(), (10, 4, 3), 0, None);
+        c.write_last(0, write).unwrap();
+        assert_eq!(steps_under(&other), [0]);
+    }
 
     #[test]
     fn an_interval_sums_means_and_checks_what_it_resumes() {

@@ -56,7 +56,6 @@ use crate::train::{
 /// Version of the task- and action-model checkpoint format.
 pub const DYNAMICS_FORMAT_VERSION: u32 = 1;
 const CSV_HEADER: &str = "step,train_loss,val_loss,val_rmse,elapsed_s";
-const KEEP_CHECKPOINTS: usize = 2;
 const VAL_SALT: u64 = 0xd1a0_7a1d_0000_0005;
 /// Floor on the standard deviation of state and latent entries (as for the policy and TDC).
 const STATE_STD_FLOOR: f32 = 1e-3;
@@ -1053,7 +1052,12 @@ fn train_dynamics(
         metrics: resumed_metrics,
         interval: mut acc,
     } = start_run(cfg, &data, &base, &ck_root, &device)?;
-    let mut last_good = resumed_from.clone();
+    let mut checkpoints = checkpoint::Checkpoints::new(
+        ck_root,
+        (cfg.steps, cfg.eval_every, cfg.checkpoint_every),
+        start_step,
+        resumed_from.clone(),
+    );
     let delta_std = Tensor::from_vec(enc.norms.delta.std.clone(), enc.dims.state_dim, &device)?;
 
     let val_batches: Vec<(Tensor, Tensor)> = if data.val.is_empty() {
@@ -1105,28 +1109,10 @@ fn train_dynamics(
             opt.as_ref(),
         )
     };
-    let save_step = |net: &DeltaNet,
-                     adam: &Adam,
-                     step: usize,
-                     metrics,
-                     interval: &Interval,
-                     base: &mut DynamicsCheckpointConfig|
-     -> Result<PathBuf> {
-        let dir = checkpoint::step_dir(&ck_root, step);
-        save(net, adam, &dir, true, step, metrics, interval, base)?;
-        let all = checkpoint::list_checkpoints(&ck_root)?;
-        for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
-            std::fs::remove_dir_all(old).map_err(io_err(old))?;
-        }
-        Ok(dir)
-    };
-
     // A run resumed at its last step reports (and rewrites the final model with) the metrics
     // of the checkpoint it resumed from.
     let (mut last_train, mut last_val, mut last_rmse) = resumed_metrics;
-    let mut interrupted = false;
     let mut step = start_step;
-    let mut last_saved = start_step;
     while step < cfg.steps {
         let mut rng = step_rng(cfg.seed, step);
         let items: Vec<Item> = (0..cfg.batch)
@@ -1142,7 +1128,7 @@ fn train_dynamics(
             return Err(LearnError::NonFiniteLoss {
                 step: step + 1,
                 loss: value,
-                last_good,
+                last_good: checkpoints.last_good().map(Path::to_path_buf),
             });
         }
         let grads = loss.backward()?;
@@ -1151,7 +1137,7 @@ fn train_dynamics(
         acc.add(&[f64::from(value)]);
 
         let mut val_now = None;
-        if step % cfg.eval_every == 0 || step == cfg.steps {
+        if checkpoints.eval_due(step) {
             last_train = Some(acc.mean(0) as f32);
             if !val_batches.is_empty() {
                 let (mut vl, mut vr) = (0f64, 0f64);
@@ -1184,30 +1170,23 @@ fn train_dynamics(
             samples_per_s: ((step - start_step) * cfg.batch) as f64 / elapsed.max(1e-9),
         });
         let stop = flow.is_break();
-        if step % cfg.checkpoint_every == 0 || step == cfg.steps || stop {
-            let m = (last_train, last_val, last_rmse);
-            last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
-            last_saved = step;
-        }
+        let m = (last_train, last_val, last_rmse);
+        checkpoints.after_step(step, stop, |dir| {
+            save(&net, &adam, dir, true, step, m, &acc, &mut base)
+        })?;
         if stop {
-            interrupted = step < cfg.steps;
             break;
         }
     }
     let m = (last_train, last_val, last_rmse);
-    if last_saved != step || last_good.is_none() {
-        last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
-    }
-    let model_dir = if interrupted {
-        last_good.unwrap_or_else(|| out_dir.join(kind.dir_name()))
-    } else {
-        checkpoint::write_final_model(
-            out_dir.join(kind.dir_name()),
-            kind.files(),
-            (step, start_step),
-            |dir| save(&net, &adam, dir, false, step, m, &acc, &mut base),
-        )?
-    };
+    checkpoints.write_last(step, |dir| {
+        save(&net, &adam, dir, true, step, m, &acc, &mut base)
+    })?;
+    let interrupted = checkpoints.interrupted(step);
+    let model_dir =
+        checkpoints.model_dir(step, out_dir.join(kind.dir_name()), kind.files(), |dir| {
+            save(&net, &adam, dir, false, step, m, &acc, &mut base)
+        })?;
     let wall_s = start.elapsed().as_secs_f64();
     Ok(DynamicsTrainReport {
         kind,

@@ -60,7 +60,6 @@ pub const TDC_DIR: &str = "tdc";
 /// Version of the TDC checkpoint format.
 pub const TDC_FORMAT_VERSION: u32 = 1;
 const CSV_HEADER: &str = "step,train_loss,train_acc,val_loss,val_acc,elapsed_s";
-const KEEP_CHECKPOINTS: usize = 2;
 const VAL_SALT: u64 = 0x7dc0_7a1d_0000_0003;
 const CHECK_SALT: u64 = 0x7dc0_c4ec_0000_0004;
 /// Nodes per rayon task in [`Tdc::predict`].
@@ -630,7 +629,7 @@ pub fn train_tdc(
     };
 
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (net, norm, mut adam, start_step, prior, resumed_from, mut last_good) =
+    let (net, norm, mut adam, start_step, prior, resumed_from, last_good) =
         if let Some((step, dir)) = existing.last() {
             let old = read_tdc_config(dir)?;
             check_resume(dir, &old, &base)?;
@@ -695,9 +694,13 @@ pub fn train_tdc(
     // A resumed run reports its checkpoint's metrics until it evaluates again.
     let (mut last_train, mut last_val, mut last_val_acc) =
         (prior.0.train_loss, prior.0.val_loss, prior.1);
-    let mut interrupted = false;
     let mut step = start_step;
-    let mut last_saved = start_step;
+    let mut checkpoints = checkpoint::Checkpoints::new(
+        ck_root,
+        (cfg.steps, cfg.eval_every, cfg.checkpoint_every),
+        start_step,
+        last_good,
+    );
     let save = |net: &TdcNet,
                 adam: &Adam,
                 dir: &Path,
@@ -732,22 +735,6 @@ pub fn train_tdc(
             opt.as_ref(),
         )
     };
-    let save_step = |net: &TdcNet,
-                     adam: &Adam,
-                     step: usize,
-                     metrics,
-                     interval: &Interval,
-                     base: &mut TdcCheckpointConfig|
-     -> Result<PathBuf> {
-        let dir = checkpoint::step_dir(&ck_root, step);
-        save(net, adam, &dir, true, step, metrics, interval, base)?;
-        let all = checkpoint::list_checkpoints(&ck_root)?;
-        for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
-            std::fs::remove_dir_all(old).map_err(io_err(old))?;
-        }
-        Ok(dir)
-    };
-
     while step < cfg.steps {
         let mut rng = step_rng(cfg.seed, step);
         let pairs: Vec<Pair> = (0..cfg.batch)
@@ -760,7 +747,7 @@ pub fn train_tdc(
             return Err(LearnError::NonFiniteLoss {
                 step: step + 1,
                 loss: value,
-                last_good,
+                last_good: checkpoints.last_good().map(Path::to_path_buf),
             });
         }
         let grads = loss.backward()?;
@@ -769,7 +756,7 @@ pub fn train_tdc(
         acc.add(&[f64::from(value), f64::from(hit)]);
 
         let mut val_now = None;
-        if step % cfg.eval_every == 0 || step == cfg.steps {
+        if checkpoints.eval_due(step) {
             last_train = Some(acc.mean(0) as f32);
             if !val_batches.is_empty() {
                 let (mut tl, mut ta) = (0f64, 0f64);
@@ -803,30 +790,25 @@ pub fn train_tdc(
             samples_per_s: ((step - start_step) * cfg.batch) as f64 / elapsed.max(1e-9),
         });
         let stop = flow.is_break();
-        if step % cfg.checkpoint_every == 0 || step == cfg.steps || stop {
-            let m = (last_train, last_val, last_val_acc);
-            last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
-            last_saved = step;
-        }
+        let m = (last_train, last_val, last_val_acc);
+        checkpoints.after_step(step, stop, |dir| {
+            save(&net, &adam, dir, true, step, m, &acc, &mut base)
+        })?;
         if stop {
-            interrupted = step < cfg.steps;
             break;
         }
     }
     let m = (last_train, last_val, last_val_acc);
-    if last_saved != step || last_good.is_none() {
-        last_good = Some(save_step(&net, &adam, step, m, &acc, &mut base)?);
-    }
-    let tdc_dir = if interrupted {
-        last_good.unwrap_or_else(|| out_dir.join(TDC_DIR))
-    } else {
-        checkpoint::write_final_model(
-            out_dir.join(TDC_DIR),
-            (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE),
-            (step, start_step),
-            |dir| save(&net, &adam, dir, false, step, m, &acc, &mut base),
-        )?
-    };
+    checkpoints.write_last(step, |dir| {
+        save(&net, &adam, dir, true, step, m, &acc, &mut base)
+    })?;
+    let interrupted = checkpoints.interrupted(step);
+    let tdc_dir = checkpoints.model_dir(
+        step,
+        out_dir.join(TDC_DIR),
+        (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE),
+        |dir| save(&net, &adam, dir, false, step, m, &acc, &mut base),
+    )?;
     let wall_s = start.elapsed().as_secs_f64();
     Ok(TdcTrainReport {
         steps: step,

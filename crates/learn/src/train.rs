@@ -370,7 +370,6 @@ pub(crate) const DELTA_STD_TENSOR: &str = "norm.delta_std";
 /// (a rollout started from a moving state, e.g. a planner's tree node, sees no change first).
 const HISTORY_DROPOUT: f32 = 0.05;
 const CSV_HEADER: &str = "step,train_loss,train_nll,train_kl,val_loss,elapsed_s";
-const KEEP_CHECKPOINTS: usize = 2;
 const VAL_SALT: u64 = 0x7a1d_a7e0_0000_0002;
 // The stream of `goal_mix`'s draws, apart from the batch's own.
 const MIX_SALT: u64 = 0x90a1_3113_0000_0003;
@@ -1026,7 +1025,7 @@ pub fn train_on_data(
 
     // Resume or start fresh.
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (model, norm, mut adam, start_step, prior, resumed_from, mut last_good, resumed_opt) =
+    let (model, norm, mut adam, start_step, prior, resumed_from, last_good, resumed_opt) =
         if let Some((step, dir)) = existing.last() {
             let old = checkpoint::read_config(dir)?;
             check_resume(dir, &old, &base_cfg)?;
@@ -1138,18 +1137,23 @@ pub fn train_on_data(
     // that is rerun reports its final ones).
     let mut last_train = prior.train_loss;
     let mut last_val = prior.val_loss;
-    let mut interrupted = false;
     let mut step = start_step;
-    let mut last_saved = start_step;
+    let mut checkpoints = checkpoint::Checkpoints::new(
+        ck_root,
+        (cfg.steps, cfg.eval_every, cfg.checkpoint_every),
+        start_step,
+        last_good,
+    );
     let save = |model: &Model,
                 adam: &Adam,
                 ema: Option<&Ema>,
+                dir: &Path,
                 step: usize,
                 train_loss: Option<f32>,
                 val_loss: Option<f32>,
                 interval: &Interval,
                 base: &mut CheckpointConfig|
-     -> Result<PathBuf> {
+     -> Result<()> {
         let mut weights = model.tensors();
         weights.extend(norm.tensors()?);
         base.step = step;
@@ -1159,17 +1163,11 @@ pub fn train_on_data(
             wall_s: prior_wall + start.elapsed().as_secs_f64(),
             interval: interval.clone(),
         };
-        let dir = checkpoint::step_dir(&ck_root, step);
         let mut opt = adam.tensors(&model.params.vars);
         if let Some(e) = ema {
             opt.extend(e.tensors(&model.params.vars));
         }
-        checkpoint::write_checkpoint(&dir, base, &weights, Some(&opt))?;
-        let all = checkpoint::list_checkpoints(&ck_root)?;
-        for (_, old) in all.iter().rev().skip(KEEP_CHECKPOINTS) {
-            std::fs::remove_dir_all(old).map_err(io_err(old))?;
-        }
-        Ok(dir)
+        checkpoint::write_checkpoint(dir, base, &weights, Some(&opt))
     };
 
     while step < cfg.steps {
@@ -1186,7 +1184,7 @@ pub fn train_on_data(
             return Err(LearnError::NonFiniteLoss {
                 step: step + 1,
                 loss: value,
-                last_good,
+                last_good: checkpoints.last_good().map(Path::to_path_buf),
             });
         }
         let grads = loss.total.backward()?;
@@ -1207,7 +1205,7 @@ pub fn train_on_data(
         ]);
 
         let mut val_now = None;
-        if step % cfg.eval_every == 0 || step == cfg.steps {
+        if checkpoints.eval_due(step) {
             last_train = Some(acc.mean(0) as f32);
             if !val_batches.is_empty() {
                 let mut tot = 0f64;
@@ -1238,63 +1236,60 @@ pub fn train_on_data(
             samples_per_s: ((step - start_step) * samples_per_step) as f64 / elapsed.max(1e-9),
         });
         let stop = flow.is_break();
-        if step % cfg.checkpoint_every == 0 || step == cfg.steps || stop {
-            last_good = Some(save(
+        checkpoints.after_step(step, stop, |dir| {
+            let (t, v) = (last_train, last_val);
+            save(
                 &model,
                 &adam,
                 ema.as_ref(),
+                dir,
                 step,
-                last_train,
-                last_val,
+                t,
+                v,
                 &acc,
                 &mut base_cfg,
-            )?);
-            last_saved = step;
-        }
+            )
+        })?;
         if stop {
-            interrupted = step < cfg.steps;
             break;
         }
     }
-    if last_saved != step || last_good.is_none() {
-        last_good = Some(save(
+    checkpoints.write_last(step, |dir| {
+        let (t, v) = (last_train, last_val);
+        save(
             &model,
             &adam,
             ema.as_ref(),
+            dir,
             step,
-            last_train,
-            last_val,
+            t,
+            v,
             &acc,
             &mut base_cfg,
-        )?);
-    }
+        )
+    })?;
 
-    let policy_dir = if interrupted {
-        last_good
-            .clone()
-            .unwrap_or_else(|| out_dir.join(POLICY_DIR))
-    } else {
-        checkpoint::write_final_model(
-            out_dir.join(POLICY_DIR),
-            (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
-            (step, start_step),
-            |dir| {
-                let mut weights = match &ema {
-                    Some(e) => e.weights(&model.params.vars),
-                    None => model.tensors(),
-                };
-                weights.extend(norm.tensors()?);
-                base_cfg.step = step;
-                base_cfg.metrics = CheckpointMetrics {
-                    train_loss: last_train,
-                    val_loss: last_val,
-                    wall_s: prior_wall + start.elapsed().as_secs_f64(),
-                    interval: Interval::default(),
-                };
-                checkpoint::write_checkpoint(dir, &mut base_cfg, &weights, None)
-            },
-        )?
-    };
+    let interrupted = checkpoints.interrupted(step);
+    let policy_dir = checkpoints.model_dir(
+        step,
+        out_dir.join(POLICY_DIR),
+        (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
+        |dir| {
+            let mut weights = match &ema {
+                Some(e) => e.weights(&model.params.vars),
+                None => model.tensors(),
+            };
+            weights.extend(norm.tensors()?);
+            base_cfg.step = step;
+            base_cfg.metrics = CheckpointMetrics {
+                train_loss: last_train,
+                val_loss: last_val,
+                wall_s: prior_wall + start.elapsed().as_secs_f64(),
+                interval: Interval::default(),
+            };
+            checkpoint::write_checkpoint(dir, &mut base_cfg, &weights, None)
+        },
+    )?;
     let wall_s = start.elapsed().as_secs_f64();
     Ok(TrainReport {
         steps: step,
