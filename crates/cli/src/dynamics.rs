@@ -254,10 +254,7 @@ pub fn action_model(args: &ActionModelArgs) -> Result<()> {
     let am = load_action_model(model)
         .with_context(|| format!("loading the action model in {}", model.display()))?;
     let check = |dirs: &[&Path]| -> Result<_> {
-        let folders = dirs
-            .iter()
-            .map(|d| PlayData::load(d).with_context(|| format!("loading {}", d.display())))
-            .collect::<Result<Vec<_>>>()?;
+        let folders = PlayData::load_each(dirs, "an action-model check", true)?;
         action_model_check(&am, &folders, *windows, fresh.seed)
             .with_context(|| format!("checking {}", model.display()))
     };

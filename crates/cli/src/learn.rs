@@ -288,6 +288,23 @@ fn policy_config(arch: Option<ArchArg>, common: &TrainCommon) -> Result<TrainCon
 
 /// Run `belt train`.
 pub fn train(args: &TrainArgs) -> Result<()> {
+    // The run writes checkpoints/, losses.csv and its model into --out: not into what it reads.
+    let (data, common, init) = match &args.what {
+        TrainWhat::TaskModel { data, common } => (std::slice::from_ref(data), common, None),
+        TrainWhat::ActionModel { data, common } | TrainWhat::Tdc { data, common } => {
+            (&data[..], common, None)
+        }
+        TrainWhat::Policy {
+            data,
+            init_decoder,
+            common,
+            ..
+        } => (&data[..], common, init_decoder.as_ref()),
+    };
+    let mut inputs: Vec<(&str, &PathBuf)> = data.iter().map(|d| ("a --data folder", d)).collect();
+    inputs.extend(init.map(|d| ("the --init-decoder policy", d)));
+    crate::refuse_writing_over_inputs("--out", &common.out, &inputs)?;
+    crate::check_output_folder("--out", &common.out)?;
     match &args.what {
         TrainWhat::TaskModel { data, common } => {
             crate::dynamics::train(crate::dynamics::Which::Task(data), common)
@@ -533,6 +550,7 @@ fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bo
         out,
         &[("the traced policy's folder", &bench.model)],
     )?;
+    crate::check_output_file("--out", out)?;
     let (policy, cfg) = bench.load()?;
     let mut tasks = match tasks {
         Some(spec) => crate::skills::parse_tasks(spec, "--tasks")?,

@@ -147,6 +147,72 @@ pub(crate) fn write_output(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
     Ok(belt_learn::data::write_atomic(path, bytes)?)
 }
 
+/// Checks, before a run's work, that the file `path` given as `flag` can be written where
+/// [`write_output`] will write it: no folder or special file stands in its place, none of its folders is a
+/// file, and the nearest of them that exists takes new entries. The check leaves nothing
+/// behind. A bad place is named now, rather than after the work, which would then be lost.
+pub(crate) fn check_output_file(flag: &str, path: &std::path::Path) -> Result<()> {
+    if path.is_dir() {
+        anyhow::bail!(
+            "{flag} {} is a folder; give the path of a file (new or existing)",
+            path.display()
+        );
+    }
+    // The file is written beside and renamed into place: a device or a pipe there would be
+    // replaced, not written to.
+    if path.exists() && !path.is_file() {
+        anyhow::bail!(
+            "{flag} {} is not a plain file (a device, a pipe or a socket); give the path of a \
+             file (new or existing)",
+            path.display()
+        );
+    }
+    let dir = path.parent().unwrap_or(std::path::Path::new(""));
+    check_place(flag, path, dir)
+}
+
+/// [`check_output_file`] for the folder `dir` given as `flag`: no file stands in its place
+/// or in one of its parents' places, and it, or the nearest of its parents that exists,
+/// takes new entries.
+pub(crate) fn check_output_folder(flag: &str, dir: &std::path::Path) -> Result<()> {
+    if dir.is_file() {
+        anyhow::bail!(
+            "{flag} {} is a file; give a folder (new or existing)",
+            dir.display()
+        );
+    }
+    check_place(flag, dir, dir)
+}
+
+/// That `dir` (where `path`, given as `flag`, goes) can be made and written: its nearest
+/// existing ancestor (itself included) is a folder in which a folder can be made, tried by
+/// making and removing one.
+fn check_place(flag: &str, path: &std::path::Path, dir: &std::path::Path) -> Result<()> {
+    let here = std::path::Path::new(".");
+    let existing = dir
+        .ancestors()
+        .map(|a| if a.as_os_str().is_empty() { here } else { a })
+        .find(|a| a.exists())
+        .unwrap_or(here);
+    if !existing.is_dir() {
+        anyhow::bail!(
+            "{flag} {}: {} is a file, not a folder; give a path in a folder (new or existing)",
+            path.display(),
+            existing.display()
+        );
+    }
+    let probe = existing.join(format!(".belt-write-check-{}", std::process::id()));
+    std::fs::create_dir(&probe).map_err(|e| {
+        anyhow::anyhow!(
+            "{flag} {}: nothing can be written in {}: {e}",
+            path.display(),
+            existing.display()
+        )
+    })?;
+    std::fs::remove_dir(&probe)
+        .map_err(|e| anyhow::anyhow!("removing the write check {}: {e}", probe.display()))
+}
+
 /// Creates the output folder `dir` (and its parents); a file in its place is named as such.
 pub(crate) fn create_folder(dir: &std::path::Path) -> Result<()> {
     if dir.is_file() {

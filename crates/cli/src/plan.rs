@@ -267,6 +267,7 @@ pub fn goals(args: &GoalsArgs) -> Result<()> {
         &args.out,
         &[("the D_π folder the goals are drawn from", &args.data)],
     )?;
+    crate::check_output_file("--out", &args.out)?;
     let bank = if args.completions {
         GoalBank::draw_completions(&args.data, args.count, args.seed)
     } else {
@@ -372,6 +373,10 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
     if let Some(out) = &args.out {
         crate::refuse_writing_over_inputs("--out", out, &args.models.inputs())?;
+        crate::check_output_file("--out", out)?;
+    }
+    if let Some(dir) = &args.frames {
+        crate::check_output_folder("--frames", dir)?;
     }
     let selector = SelectorKind::parse(&args.selector, args.planner.checked_d_cutoff()?)?;
     if matches!(selector, SelectorKind::L2 | SelectorKind::Uniform) {
@@ -560,6 +565,10 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
         };
         inputs.insert(0, ("the plan being executed", args.plan.clone()));
         crate::refuse_writing_over_inputs("--trace", t, &inputs)?;
+        crate::check_output_file("--trace", t)?;
+    }
+    if let Some(dir) = &args.frames {
+        crate::check_output_folder("--frames", dir)?;
     }
     let policy_dir = model_args.policy_dir();
     check_models_here(&[("--policy", &policy_dir, true)])?;
@@ -835,6 +844,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             Method::Lmp | Method::ChainLmp { .. } => None,
         })
         .collect();
+    crate::check_output_file("--out", &args.out)?;
     let models = args
         .models
         .load(need_tdc, &learned, &args.planner.durations)?;
@@ -951,12 +961,19 @@ pub fn report_cmd(args: &ReportArgs) -> Result<()> {
         notes,
         ..report(&records)?
     };
-    crate::create_folder(&args.out)?;
+    let [md_path, json_path, png, svg] =
+        ["report.md", "report.json", "bias.png", "bias.svg"].map(|f| args.out.join(f));
+    let inputs: Vec<(&str, &PathBuf)> =
+        args.results.iter().map(|r| ("a results file", r)).collect();
+    for out in [&md_path, &json_path, &png, &svg] {
+        crate::refuse_writing_over_inputs("--out", out, &inputs)?;
+    }
+    crate::check_output_folder("--out", &args.out)?;
     let md = rep.markdown();
-    crate::write_output(&args.out.join("report.md"), md.as_bytes())?;
-    write_json(&args.out.join("report.json"), &rep)?;
-    belt_eval::report::bias_figure(&rep, &args.out.join("bias.png"))?;
-    belt_eval::report::bias_figure(&rep, &args.out.join("bias.svg"))?;
+    crate::write_output(&md_path, md.as_bytes())?;
+    write_json(&json_path, &rep)?;
+    belt_eval::report::bias_figure(&rep, &png)?;
+    belt_eval::report::bias_figure(&rep, &svg)?;
     print!("{md}");
     if args.json {
         println!("{}", serde_json::to_string(&rep)?);

@@ -118,21 +118,15 @@ fn render_writes_pngs() {
 #[test]
 fn an_error_that_quotes_its_cause_is_not_followed_by_it_again() {
     let dir = tempfile::tempdir().unwrap();
-    let out = common::belt_at_root(&[
-        "eval",
-        "--methods",
-        "chain-lmp",
-        "--chains",
-        "1",
-        "--replays",
-        "1",
+    let missing = dir.path().join("missing.jsonl");
+    let err = fails(&[
+        "report",
+        missing.to_str().unwrap(),
         "--out",
         dir.path().to_str().unwrap(),
     ]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.matches("a folder or a device").count(), 1, "{err}");
-    assert!(err.contains("give another --out"), "{err}");
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
+    assert!(err.contains("missing.jsonl"), "{err}");
 }
 
 #[test]
@@ -229,4 +223,169 @@ fn policy_configure_sets_the_noise_scale_and_refuses_bad_ones() {
     let cfg: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap();
     assert_eq!(cfg["sampling"]["noise_scale"], 0.5);
+}
+
+#[test]
+fn output_paths_are_checked_before_the_work_and_inputs_are_not_written_over() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
+    let file = t("a-file");
+    std::fs::write(&file, "kept").unwrap();
+    let under_file = format!("{file}/plan.json");
+    let at_root = |args: &[&str]| common::belt_at_root(args);
+    // `belt plan`: a bad --out or --frames is named before planning (nothing is printed, no
+    // plan is made and lost), and the check leaves nothing behind.
+    let plan = ["plan", "--chain", "open_drawer", "--samples", "50"];
+    for (flag, value, says) in [
+        ("--out", under_file.as_str(), "is a file, not a folder"),
+        (
+            "--out",
+            tmp.path().to_str().unwrap(),
+            "is a folder; give the path of a file",
+        ),
+        ("--frames", file.as_str(), "is a file; give a folder"),
+        ("--out", "/dev/null", "is not a plain file"),
+    ] {
+        let out = at_root(&[&plan[..], &[flag, value]].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flag} {value}: {err}");
+        assert!(
+            err.contains(flag) && err.contains(says),
+            "{flag} {value}: {err}"
+        );
+        assert!(out.stdout.is_empty(), "{flag} {value} planned first");
+    }
+    let mut left: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["a-file"], "the checks leave nothing behind");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "kept");
+
+    // `belt execute --trace` and `belt policy trace --out` likewise.
+    let plan_path = t("plan.json");
+    let out = at_root(&[&plan[..], &["--out", &plan_path]].concat());
+    common::succeeded(&out);
+    let out = at_root(&[
+        "execute",
+        &plan_path,
+        "--replays",
+        "1",
+        "--trace",
+        &under_file,
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() == Some(1) && err.contains("--trace") && out.stdout.is_empty(),
+        "{err}"
+    );
+    let trace = [
+        "policy",
+        "trace",
+        "--model",
+        "models/policy-gcbc",
+        "--trials",
+        "1",
+        "--out",
+    ];
+    let out = at_root(&[&trace[..], &[&under_file]].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() == Some(1) && err.contains("--out"),
+        "{err}"
+    );
+
+    // `belt report` does not write its report over a results file it reads.
+    let results = t("results.jsonl");
+    let eval = [
+        "eval",
+        "--methods",
+        "belt-task",
+        "--chains",
+        "1",
+        "--replays",
+        "1",
+        "--samples",
+        "50",
+        "--out",
+        &results,
+    ];
+    let out = at_root(&eval);
+    common::succeeded(&out);
+    let report_dir = t("report");
+    std::fs::create_dir(&report_dir).unwrap();
+    let named = format!("{report_dir}/report.json");
+    std::fs::copy(&results, &named).unwrap();
+    let before = std::fs::read(&named).unwrap();
+    let err = fails(&["report", "--out", &report_dir, &named]);
+    assert!(
+        err.contains("a results file") && err.contains("which this run reads"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&named).unwrap(), before);
+    let out = belt(&["report", "--out", &t("new/report"), &results]);
+    common::succeeded(&out);
+    assert!(tmp.path().join("new/report/report.md").is_file());
+}
+
+#[test]
+fn training_refuses_repeated_data_its_own_inputs_and_another_kinds_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
+    let play = t("play");
+    let out = belt(&["play", "--minutes", "0.2", "--seed", "1", "--out", &play]);
+    common::succeeded(&out);
+    let twice = format!("{play},{}/../play", t("play"));
+    for what in ["policy", "action-model", "tdc"] {
+        let err = fails(&[
+            "train",
+            what,
+            "--data",
+            &twice,
+            "--out",
+            &t(what),
+            "--steps",
+            "2",
+        ]);
+        assert!(err.contains("hold the same data"), "{what}: {err}");
+    }
+    let err = fails(&[
+        "train", "tdc", "--data", &play, "--out", &play, "--steps", "2",
+    ]);
+    assert!(
+        err.contains("--out") && err.contains("which this run reads"),
+        "{err}"
+    );
+    let err = fails(&[
+        "train",
+        "tdc",
+        "--data",
+        &play,
+        "--out",
+        &format!("{play}/runs"),
+    ]);
+    assert!(err.contains("is inside a --data folder"), "{err}");
+    // A run into the folder of another kind's run is told what that folder holds.
+    let run = t("run");
+    let out = belt(&[
+        "train", "tdc", "--data", &play, "--out", &run, "--steps", "2",
+    ]);
+    common::succeeded(&out);
+    let err = fails(&[
+        "train",
+        "action-model",
+        "--data",
+        &play,
+        "--out",
+        &run,
+        "--steps",
+        "2",
+    ]);
+    assert!(
+        err.contains("is not an action model folder")
+            && err.contains("so it holds a TDC")
+            && err.contains("an --out that no other kind of training run uses"),
+        "{err}"
+    );
 }

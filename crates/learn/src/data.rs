@@ -97,7 +97,7 @@ pub struct PlaySidecar {
 /// Where a writer puts a data file while it is being written: `<name>.partial` beside it. The
 /// file gets its own name only once it is complete, so an interrupted recording never leaves a
 /// `play.parquet` (or `rollouts.parquet`) that is not whole.
-fn partial_path(path: &Path) -> PathBuf {
+pub fn partial_path(path: &Path) -> PathBuf {
     let mut name = path.file_name().unwrap_or_default().to_os_string();
     name.push(".partial");
     path.with_file_name(name)
@@ -118,7 +118,11 @@ fn install_data_file(path: &Path) -> Result<String> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = partial_path(path);
     std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_err(path))
+    std::fs::rename(&tmp, path).map_err(|e| {
+        // Nothing is left behind: the file is either written whole or not at all.
+        let _ = std::fs::remove_file(&tmp);
+        io_err(path)(e)
+    })
 }
 
 /// [`write_atomic`] of `value` as pretty-printed JSON.
@@ -555,20 +559,21 @@ impl PlayData {
         })
     }
 
-    /// Loads several play folders (e.g. play and corrective play) as one data set: their
-    /// episodes in folder order. The folders must share the state layout and the action
-    /// bounds; the result's sidecar is the first folder's with the rows, episodes and
-    /// durations summed and the data hashes joined by `+` (so a checkpoint names every file).
-    pub fn load_many(dirs: &[&Path]) -> Result<Self> {
-        let Some((first, rest)) = dirs.split_first() else {
-            return Err(LearnError::Config(
-                "no play data folder given: need at least one".into(),
-            ));
+    /// Loads data folders that are used together, each on its own: at least one, sharing
+    /// one state layout, none holding the same data as another (by hash: it would weigh
+    /// double in training, and a check would count its pairs twice), and, where
+    /// `same_actions`, sharing the action bounds too. `what` names the use in the error
+    /// when none is given.
+    pub fn load_each(dirs: &[&Path], what: &str, same_actions: bool) -> Result<Vec<Self>> {
+        let Some(first) = dirs.first() else {
+            return Err(LearnError::Config(format!(
+                "{what} needs at least one data folder; none was given"
+            )));
         };
-        let mut all = Self::load(first)?;
-        for dir in rest {
-            let d = Self::load(dir)?;
-            let (m0, m) = (&all.sidecar.meta, &d.sidecar.meta);
+        let data: Vec<Self> = dirs.iter().map(Self::load).collect::<Result<_>>()?;
+        let m0 = &data[0].sidecar.meta;
+        for (i, (d, dir)) in data.iter().zip(dirs).enumerate().skip(1) {
+            let m = &d.sidecar.meta;
             if m.layout.hash != m0.layout.hash {
                 return Err(LearnError::LayoutMismatch {
                     path: dir.to_path_buf(),
@@ -576,9 +581,9 @@ impl PlayData {
                     actual: m.layout.hash.clone(),
                 });
             }
-            if m.action_low != m0.action_low || m.action_high != m0.action_high {
+            if same_actions && (m.action_low != m0.action_low || m.action_high != m0.action_high) {
                 return Err(LearnError::Config(format!(
-                    "{}: action bounds {:?}..{:?} differ from {}'s {:?}..{:?}; folders trained \
+                    "{}: action bounds {:?}..{:?} differ from {}'s {:?}..{:?}; folders used \
                      together must share them",
                     dir.display(),
                     m.action_low,
@@ -588,6 +593,27 @@ impl PlayData {
                     m0.action_high
                 )));
             }
+            let hash = &d.sidecar.data_hash;
+            if let Some(j) = data[..i].iter().position(|e| e.sidecar.data_hash == *hash) {
+                return Err(LearnError::Config(format!(
+                    "the data folders {} and {} hold the same data (hash {hash}); give each once",
+                    dirs[j].display(),
+                    dir.display(),
+                )));
+            }
+        }
+        Ok(data)
+    }
+
+    /// Loads several play folders (e.g. play and corrective play) as one data set: their
+    /// episodes in folder order. The folders are checked as [`PlayData::load_each`] checks
+    /// them, action bounds included; the result's sidecar is the first folder's with the
+    /// rows, episodes and durations summed and the data hashes joined by `+` (so a
+    /// checkpoint names every file).
+    pub fn load_many(dirs: &[&Path]) -> Result<Self> {
+        let mut each = Self::load_each(dirs, "training on play data", true)?.into_iter();
+        let mut all = each.next().expect("load_each gives at least one folder");
+        for d in each {
             let offset = all.rows();
             all.episodes
                 .extend(d.episodes.iter().map(|e| e.start + offset..e.end + offset));
@@ -1008,5 +1034,20 @@ mod tests {
         let e = write_atomic(&missing, b"new").unwrap_err().to_string();
         assert!(e.contains("x.json.partial"), "{e}");
         assert!(!missing.exists());
+        // Nor does one whose rename fails (a folder stands at the path): no partial file
+        // is left beside it.
+        let folder = dir.path().join("taken");
+        std::fs::create_dir(&folder).unwrap();
+        std::fs::write(folder.join("inside"), "kept").unwrap();
+        let e = write_atomic(&folder, b"new").unwrap_err().to_string();
+        assert!(e.contains("taken"), "{e}");
+        assert!(
+            !partial_path(&folder).exists(),
+            "the partial file is removed"
+        );
+        assert_eq!(
+            std::fs::read_to_string(folder.join("inside")).unwrap(),
+            "kept"
+        );
     }
 }

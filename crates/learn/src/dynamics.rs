@@ -858,33 +858,8 @@ pub fn train_action_model(
 ) -> Result<DynamicsTrainReport> {
     let kind = DynamicsKind::ActionModel;
     cfg.validate(kind)?;
-    let Some(first) = data_dirs.first() else {
-        return Err(LearnError::Config(
-            "action-model training needs at least one data folder".into(),
-        ));
-    };
-    let folders: Vec<PlayData> = data_dirs
-        .iter()
-        .map(PlayData::load)
-        .collect::<Result<_>>()?;
+    let folders = PlayData::load_each(data_dirs, "action-model training", true)?;
     let meta = folders[0].sidecar.meta.clone();
-    for (d, dir) in folders.iter().zip(data_dirs).skip(1) {
-        let m = &d.sidecar.meta;
-        if m.layout.hash != meta.layout.hash {
-            return Err(LearnError::LayoutMismatch {
-                path: dir.to_path_buf(),
-                expected: meta.layout.hash.clone(),
-                actual: m.layout.hash.clone(),
-            });
-        }
-        if (&m.action_low, &m.action_high) != (&meta.action_low, &meta.action_high) {
-            return Err(LearnError::Config(format!(
-                "action bounds of {} differ from those of {}",
-                dir.display(),
-                first.display()
-            )));
-        }
-    }
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for (d, data) in folders.iter().enumerate() {
         let (t, v) = split_episodes(data.episodes.len(), cfg.val_fraction, cfg.seed ^ d as u64);
@@ -894,7 +869,11 @@ pub fn train_action_model(
     if train.is_empty() {
         return Err(LearnError::Config(format!(
             "no transition in the training episodes of {}",
-            first.display()
+            data_dirs
+                .iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
     }
     let base = DynamicsCheckpointConfig {

@@ -29,7 +29,7 @@ pub enum LearnError {
     },
     /// A model folder lacks its configuration file: it does not exist, is a file, or is the
     /// output folder of `belt train` (which keeps the model one level down).
-    #[error("{dir} is not a {what} folder: {problem}")]
+    #[error("{dir} is not {} {what} folder: {problem}", article(what))]
     NotAModel {
         /// The folder that was given.
         dir: PathBuf,
@@ -247,6 +247,24 @@ pub(crate) fn not_a_folder(dir: &Path) -> Option<&'static str> {
     }
 }
 
+/// "a" or "an" before `noun` (by its first letter: "an action model", "a TDC").
+fn article(noun: &str) -> &'static str {
+    match noun.chars().next() {
+        Some('a' | 'e' | 'i' | 'o' | 'u') => "an",
+        _ => "a",
+    }
+}
+
+/// The configuration file of each kind of model folder, with the model it names: a folder
+/// holding another kind's is named as that kind's (a training run's `--out` reused for
+/// another kind of model, or a model given to the wrong flag).
+const MODEL_FILES: [(&str, &str); 4] = [
+    ("policy.json", "policy"),
+    ("tdc.json", "TDC"),
+    ("task_model.json", "task model"),
+    ("action_model.json", "action model"),
+];
+
 /// Reads the configuration `file` of a model folder `dir` holding a `what`, or says why the
 /// folder is not one: it does not exist, is a file, or keeps the model in a subfolder (the
 /// output folder of `belt train`, whose model is `<out>/<kind>`), naming the subfolder.
@@ -266,7 +284,20 @@ pub(crate) fn read_model_file(dir: &Path, file: &str, what: &'static str) -> Res
                     .filter(|p| p.join(file).is_file())
                     .map(|p| p.display().to_string())
                     .collect();
+                let other = MODEL_FILES
+                    .iter()
+                    .find(|(f, _)| *f != file && dir.join(f).is_file());
                 match inner.as_slice() {
+                    [] if other.is_some() => {
+                        let (f, kind) = other.expect("matched");
+                        format!(
+                            "it has no `{file}` but a `{f}`, so it holds {} {kind}; give {} \
+                             {what} folder (to train, an --out that no other kind of training \
+                             run uses)",
+                            article(kind),
+                            article(what)
+                        )
+                    }
                     [] => format!("it has no `{file}`"),
                     [one] => format!("it has no `{file}`, but {one} has: give that folder"),
                     many => format!("it has no `{file}`, but these have: {}", many.join(", ")),

@@ -510,30 +510,6 @@ fn fit_normalizer(data: &[PlayData], episodes: &[(usize, Range<usize>)]) -> Norm
     Normalizer::new(mean, std)
 }
 
-/// Loads data folders and checks that they share one state layout.
-fn load_all(data_dirs: &[&Path]) -> Result<Vec<PlayData>> {
-    if data_dirs.is_empty() {
-        return Err(LearnError::Config(
-            "TDC training needs at least one data folder".into(),
-        ));
-    }
-    let data: Vec<PlayData> = data_dirs
-        .iter()
-        .map(PlayData::load)
-        .collect::<Result<_>>()?;
-    let layout = &data[0].sidecar.meta.layout;
-    for (d, dir) in data.iter().zip(data_dirs).skip(1) {
-        if d.sidecar.meta.layout.hash != layout.hash {
-            return Err(LearnError::LayoutMismatch {
-                path: dir.to_path_buf(),
-                expected: layout.hash.clone(),
-                actual: d.sidecar.meta.layout.hash.clone(),
-            });
-        }
-    }
-    Ok(data)
-}
-
 /// Train/validation episodes of every folder, split per folder with `split_episodes`.
 type EpisodeList = Vec<(usize, Range<usize>)>;
 
@@ -598,8 +574,7 @@ pub fn train_tdc(
     cfg.validate()?;
     let start = Instant::now();
     let device = make_device_ordinal(cfg.cuda_device)?;
-    let data = load_all(data_dirs)?;
-    refuse_repeated_data(&data, data_dirs)?;
+    let data = PlayData::load_each(data_dirs, "TDC training", false)?;
     let s = data[0].state_dim();
     let dims = cfg.dims(s);
     dims.validate()?;
@@ -1288,25 +1263,6 @@ pub struct TdcCheckReport {
     pub per_class_accuracy: Vec<Option<f64>>,
 }
 
-/// The same data given twice (by hash) is refused: training would weigh it double, and
-/// [`tdc_check`] would count its pairs twice and could not tell its copies' splits apart.
-fn refuse_repeated_data(data: &[PlayData], dirs: &[&Path]) -> Result<()> {
-    for (i, d) in data.iter().enumerate() {
-        if let Some(j) = data[..i]
-            .iter()
-            .position(|e| e.sidecar.data_hash == d.sidecar.data_hash)
-        {
-            return Err(LearnError::Config(format!(
-                "the data folders {} and {} hold the same data (hash {}); give each once",
-                dirs[j].display(),
-                dirs[i].display(),
-                d.sidecar.data_hash
-            )));
-        }
-    }
-    Ok(())
-}
-
 /// Evaluates the TDC in `tdc_dir` on `pairs` pairs drawn (as in training) from `data_dirs`: the
 /// held-out episodes of the folders it was trained on (known by their hashes, in any order),
 /// by the split recorded in its config, and every episode of the folders it was not.
@@ -1317,8 +1273,7 @@ pub fn tdc_check(
     seed: u64,
 ) -> Result<TdcCheckReport> {
     let tdc = Tdc::load(tdc_dir)?;
-    let data = load_all(data_dirs)?;
-    refuse_repeated_data(&data, data_dirs)?;
+    let data = PlayData::load_each(data_dirs, "a TDC check", false)?;
     if data[0].sidecar.meta.layout.hash != tdc.config.layout.hash {
         return Err(LearnError::LayoutMismatch {
             path: tdc_dir.to_path_buf(),
