@@ -368,6 +368,33 @@ fn draw_observations(dir: &Path, prefix: &str, states: &[(usize, Vec<f64>)]) -> 
     Ok(n)
 }
 
+/// Notes on the settings of the cutoff rule (the tdc and oracle selectors) that a run with
+/// `selector` (named `name`) sets but does not use: `progress` and `draws`, each named as
+/// the run gave it where given. Said, not passed over in silence.
+fn unused_cutoff_settings(
+    name: &str,
+    selector: SelectorKind,
+    progress: Option<&str>,
+    draws: Option<&str>,
+) -> Vec<String> {
+    if !matches!(selector, SelectorKind::L2 | SelectorKind::Uniform) {
+        return Vec::new();
+    }
+    let progress = progress.map(|p| {
+        format!(
+            "{p} orders the nodes the tdc and oracle selectors find eligible; {name} picks \
+             without cost, so it changes nothing"
+        )
+    });
+    let draws = draws.map(|d| {
+        format!(
+            "{d} draws goals again until a node is within the cutoff of the tdc and oracle \
+             selectors; {name} finds every node eligible, so it changes nothing"
+        )
+    });
+    progress.into_iter().chain(draws).collect()
+}
+
 /// Run `belt plan`.
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
@@ -379,23 +406,22 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         crate::check_output_folder("--frames", dir)?;
     }
     let selector = SelectorKind::parse(&args.selector, args.planner.checked_d_cutoff()?)?;
-    if matches!(selector, SelectorKind::L2 | SelectorKind::Uniform) {
-        // Flags of the cutoff rule (the `tdc` and `oracle` selectors) that this run does not
-        // use: say so, not nothing.
-        if args.planner.d_cutoff.is_some() {
-            eprintln!(
-                "note: --d-cutoff is the cutoff of the tdc and oracle selectors; --selector {} \
-                 does not use it",
-                args.selector
-            );
-        }
-        if args.progress_first {
-            eprintln!(
-                "note: --progress-first orders the nodes the tdc and oracle selectors find \
-                 eligible; --selector {} picks without cost, so it changes nothing",
-                args.selector
-            );
-        }
+    let uses_cutoff = !matches!(selector, SelectorKind::L2 | SelectorKind::Uniform);
+    if !uses_cutoff && args.planner.d_cutoff.is_some() {
+        eprintln!(
+            "note: --d-cutoff is the cutoff of the tdc and oracle selectors; --selector {} \
+             does not use it",
+            args.selector
+        );
+    }
+    let selector_name = format!("--selector {}", args.selector);
+    for note in unused_cutoff_settings(
+        &selector_name,
+        selector,
+        args.progress_first.then_some("--progress-first"),
+        (args.goal_draws > 1).then_some("--goal-draws"),
+    ) {
+        eprintln!("note: {note}");
     }
     let model = ModelKind::parse(&args.model)?;
     let models = args.models.load(
@@ -800,6 +826,25 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
              none of --methods {} is one, so it changes nothing",
             args.methods
         );
+    }
+    for m in &methods {
+        if let Method::Belt {
+            selector,
+            progress_first,
+            goal_draws,
+            ..
+        } = m
+        {
+            let draws = format!("+draws{goal_draws}");
+            for note in unused_cutoff_settings(
+                &m.name(),
+                *selector,
+                progress_first.then_some("+progress"),
+                (*goal_draws > 1).then_some(draws.as_str()),
+            ) {
+                eprintln!("note: {note}");
+            }
+        }
     }
     if args.cem_iterations == 0 && methods.iter().any(|m| matches!(m, Method::Cem { .. })) {
         bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)");

@@ -76,14 +76,47 @@ fn a_task_model_plan_is_written_executed_and_reported() {
             "--d-cutoff",
             "32",
             "--progress-first",
+            "--goal-draws",
+            "3",
             "--out",
             other.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{selector}: {}", stderr(&out));
         let err = stderr(&out);
         assert_eq!(err.contains("does not use it"), unused, "{selector}: {err}");
-        assert_eq!(err.contains("changes nothing"), unused, "{selector}: {err}");
+        assert_eq!(
+            err.contains("--progress-first orders"),
+            unused,
+            "{selector}: {err}"
+        );
+        assert_eq!(
+            err.contains("--goal-draws draws goals again"),
+            unused,
+            "{selector}: {err}"
+        );
     }
+    // `belt eval` says the same of methods named with them.
+    let results = tmp.path().join("notes.jsonl");
+    let out = belt(&[
+        "eval",
+        "--methods",
+        "belt-task:uniform+progress+draws3,belt-task:tdc64+progress",
+        "--chains",
+        "1",
+        "--replays",
+        "1",
+        "--samples",
+        "10",
+        "--out",
+        results.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert_eq!(err.matches("changes nothing").count(), 2, "{err}");
+    assert!(
+        err.contains("+progress orders") && err.contains("+draws3 draws goals again"),
+        "{err}"
+    );
     let trace = tmp.path().join("trace.json");
     let out = belt(&[
         "execute",

@@ -253,6 +253,73 @@ pub(crate) fn read_hashed_bytes(path: &Path, expected: &str, config_name: &str) 
     Ok(bytes)
 }
 
+/// The [`RunSettings`] of a trainer's configuration `$c` (each has these fields).
+macro_rules! run_settings {
+    ($c:expr) => {
+        $crate::checkpoint::RunSettings {
+            steps: $c.steps,
+            batch: $c.batch,
+            lr: $c.lr,
+            grad_clip: $c.grad_clip,
+            val_fraction: $c.val_fraction,
+            val_batches: $c.val_batches,
+            eval_every: $c.eval_every,
+            checkpoint_every: $c.checkpoint_every,
+        }
+    };
+}
+pub(crate) use run_settings;
+
+/// The settings every trainer's configuration has, checked alike by each.
+pub(crate) struct RunSettings {
+    pub(crate) steps: usize,
+    pub(crate) batch: usize,
+    pub(crate) lr: f64,
+    pub(crate) grad_clip: f64,
+    pub(crate) val_fraction: f64,
+    pub(crate) val_batches: usize,
+    pub(crate) eval_every: usize,
+    pub(crate) checkpoint_every: usize,
+}
+
+impl RunSettings {
+    /// The first setting out of range, said with what is accepted.
+    pub(crate) fn check(&self) -> std::result::Result<(), String> {
+        if self.steps == 0 {
+            return Err("steps must be at least 1 (0 trains nothing)".into());
+        }
+        if self.batch == 0 {
+            return Err("batch must be positive".into());
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(format!("lr must be positive, got {}", self.lr));
+        }
+        if !(self.grad_clip >= 0.0 && self.grad_clip.is_finite()) {
+            return Err(format!(
+                "grad_clip must be a gradient norm > 0, or 0 for no clipping, got {}",
+                self.grad_clip
+            ));
+        }
+        if !(0.0..1.0).contains(&self.val_fraction) {
+            return Err(format!(
+                "val_fraction must be in [0, 1), got {}",
+                self.val_fraction
+            ));
+        }
+        if self.val_fraction > 0.0 && self.val_batches == 0 {
+            return Err(format!(
+                "val_batches 0 would evaluate none of the {} held out; give at least 1, or \
+                 val_fraction 0 to hold nothing out",
+                self.val_fraction
+            ));
+        }
+        if self.eval_every == 0 || self.checkpoint_every == 0 {
+            return Err("eval_every and checkpoint_every must be positive".into());
+        }
+        Ok(())
+    }
+}
+
 /// How many training checkpoints a run keeps: the newest.
 const KEEP_CHECKPOINTS: usize = 2;
 
@@ -574,6 +641,60 @@ mod tests {
             .into_iter()
             .map(|(s, _)| s)
             .collect()
+    }
+
+    #[test]
+    fn run_settings_out_of_range_are_named() {
+        let ok = || RunSettings {
+            steps: 10,
+            batch: 4,
+            lr: 1e-3,
+            grad_clip: 1.0,
+            val_fraction: 0.1,
+            val_batches: 2,
+            eval_every: 5,
+            checkpoint_every: 5,
+        };
+        assert_eq!(ok().check(), Ok(()));
+        let no_clip = RunSettings {
+            grad_clip: 0.0,
+            ..ok()
+        };
+        assert_eq!(no_clip.check(), Ok(()));
+        let no_split = RunSettings {
+            val_fraction: 0.0,
+            val_batches: 0,
+            ..ok()
+        };
+        assert_eq!(no_split.check(), Ok(()));
+        for (bad, says) in [
+            (
+                RunSettings {
+                    grad_clip: -1.0,
+                    ..ok()
+                },
+                "grad_clip must be",
+            ),
+            (
+                RunSettings {
+                    grad_clip: f64::NAN,
+                    ..ok()
+                },
+                "grad_clip must be",
+            ),
+            (
+                RunSettings {
+                    val_batches: 0,
+                    ..ok()
+                },
+                "val_batches 0",
+            ),
+            (RunSettings { lr: 0.0, ..ok() }, "lr must be positive"),
+            (RunSettings { steps: 0, ..ok() }, "steps must be at least 1"),
+        ] {
+            let e = bad.check().unwrap_err();
+            assert!(e.contains(says), "{e}");
+        }
     }
 
     #[test]

@@ -184,23 +184,9 @@ impl DynamicsConfig {
 
     fn validate(&self, kind: DynamicsKind) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("{}: {m}", kind.noun())));
-        if self.steps == 0 {
-            return bad("steps must be at least 1 (0 trains nothing)".into());
-        }
-        if self.batch == 0 || self.hidden == 0 || self.layers == 0 || self.components == 0 {
-            return bad("batch, hidden, layers and components must be positive".into());
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return bad(format!("lr must be positive, got {}", self.lr));
-        }
-        if !(0.0..1.0).contains(&self.val_fraction) {
-            return bad(format!(
-                "val_fraction must be in [0, 1), got {}",
-                self.val_fraction
-            ));
-        }
-        if self.eval_every == 0 || self.checkpoint_every == 0 {
-            return bad("eval_every and checkpoint_every must be positive".into());
+        checkpoint::run_settings!(self).check().or_else(bad)?;
+        if self.hidden == 0 || self.layers == 0 || self.components == 0 {
+            return bad("hidden, layers and components must be positive".into());
         }
         if kind == DynamicsKind::TaskModel {
             if self.horizons.is_empty() || self.horizons.contains(&0) {
@@ -299,7 +285,11 @@ impl DynamicsDims {
                 self.kind.noun()
             )));
         }
-        Ok(())
+        crate::model::refuse_oversized(
+            self.kind.noun(),
+            crate::model::dense_parameters(&self.sizes()),
+            "hidden, layers or components",
+        )
     }
 }
 
@@ -1493,6 +1483,31 @@ impl ActionModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dynamics_models_parameter_count_is_its_networks_and_an_oversized_one_is_refused() {
+        let dims = DynamicsDims {
+            kind: DynamicsKind::TaskModel,
+            state_dim: 7,
+            latent_dim: 4,
+            action_dim: 0,
+            hidden: 16,
+            layers: 2,
+            horizon_scale: 96.0,
+            components: 3,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let net = DeltaNet::new(&dims, Source::Init(&mut rng), &Device::Cpu).unwrap();
+        let count: usize = net.params.vars.iter().map(|(_, v)| v.elem_count()).sum();
+        assert_eq!(crate::model::dense_parameters(&dims.sizes()), count as u128);
+        let huge = DynamicsDims {
+            layers: 1_000,
+            hidden: 1_000,
+            ..dims
+        };
+        let e = huge.validate().unwrap_err().to_string();
+        assert!(e.contains("the task model network would have"), "{e}");
+    }
 
     #[test]
     fn moments_floor_constant_entries() {

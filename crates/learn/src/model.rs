@@ -139,6 +139,30 @@ impl ModelDims {
         }
     }
 
+    /// Weights and biases of the policy network these sizes make: the decoder, and for a
+    /// Play-LMP the prior and the encoder.
+    pub fn parameters(&self) -> u128 {
+        let (s, a, h, z) = (self.state_dim, self.action_dim, self.hidden, self.z_dim());
+        let stack = |input: usize, output: usize| {
+            let mut sizes = vec![input];
+            sizes.extend(std::iter::repeat_n(h, self.layers));
+            sizes.push(output);
+            dense_parameters(&sizes)
+        };
+        let decoder = stack(self.decoder_input(), self.head_dim());
+        if self.arch == Arch::Gcbc {
+            return decoder;
+        }
+        let (c, k) = (self.enc_channels as u128, self.enc_kernel as u128);
+        let convs: u128 = (0..self.enc_convs)
+            .map(|i| {
+                let cin = if i == 0 { (s + a) as u128 } else { c };
+                c * k * cin + c
+            })
+            .sum();
+        decoder + stack(2 * s, 2 * z) + convs + dense_parameters(&[self.enc_channels, h, 2 * z])
+    }
+
     pub(crate) fn validate(&self) -> Result<()> {
         let bad = |m: &str| Err(LearnError::Config(m.to_string()));
         if self.state_dim == 0 || self.action_dim == 0 {
@@ -171,7 +195,11 @@ impl ModelDims {
         {
             return bad("Play-LMP needs latent_dim, enc_channels, enc_kernel, enc_convs > 0");
         }
-        Ok(())
+        refuse_oversized(
+            "policy",
+            self.parameters(),
+            "hidden, layers, mixtures, chunk or the encoder's sizes",
+        )
     }
 }
 
@@ -181,6 +209,34 @@ pub(crate) enum Source<'a> {
     Init(&'a mut ChaCha8Rng),
     /// Values loaded from a checkpoint.
     Load(&'a HashMap<String, Tensor>),
+}
+
+/// The most weights and biases a network may have: 500 million, 2 GB of `f32`, and four
+/// times that with its gradients and Adam's moments in training. Far above the paper's
+/// networks (2 × 2048 hidden units: a few million) and below what a 24 GB machine can train;
+/// a size past it is refused with an error rather than left to run out of memory.
+pub(crate) const MAX_PARAMETERS: u128 = 500_000_000;
+
+/// Weights and biases of fully connected layers of `sizes` (input first).
+pub(crate) fn dense_parameters(sizes: &[usize]) -> u128 {
+    sizes
+        .windows(2)
+        .map(|w| (w[0] as u128 + 1) * w[1] as u128)
+        .sum()
+}
+
+/// Refuses a `what` network of more than [`MAX_PARAMETERS`] parameters, naming the
+/// `sizes` that set its size.
+pub(crate) fn refuse_oversized(what: &str, parameters: u128, sizes: &str) -> Result<()> {
+    if parameters > MAX_PARAMETERS {
+        return Err(LearnError::Config(format!(
+            "the {what} network would have {parameters} parameters ({:.1} GB of f32, about \
+             four times that to train), more than the {MAX_PARAMETERS} accepted; give smaller \
+             {sizes}",
+            parameters as f64 * 4.0 / 1e9
+        )));
+    }
+    Ok(())
 }
 
 /// Named trainable variables, in creation order.
@@ -699,6 +755,46 @@ pub(crate) fn modl_nll(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_policys_parameter_count_is_its_networks_and_an_oversized_one_is_refused() {
+        let dims = |arch| ModelDims {
+            arch,
+            state_dim: 7,
+            action_dim: 3,
+            hidden: 16,
+            layers: 2,
+            latent_dim: 4,
+            mixtures: 2,
+            bins: 16,
+            shared_mixture: false,
+            chunk: 2,
+            history: true,
+            goal_offset: true,
+            offsets: vec![[0, 1]],
+            enc_channels: 5,
+            enc_kernel: 3,
+            enc_convs: 2,
+        };
+        for arch in [Arch::Gcbc, Arch::Lmp] {
+            let d = dims(arch);
+            let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+            let model = Model::new(&d, Source::Init(&mut rng), &Device::Cpu).unwrap();
+            let count: usize = model.params.vars.iter().map(|(_, v)| v.elem_count()).sum();
+            assert_eq!(d.parameters(), count as u128, "{arch:?}");
+            d.validate().unwrap();
+        }
+        let huge = ModelDims {
+            hidden: 256,
+            mixtures: 1_000_000,
+            ..dims(Arch::Lmp)
+        };
+        let e = huge.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("the policy network would have") && e.contains("give smaller hidden"),
+            "{e}"
+        );
+    }
 
     /// KL balancing keeps the KL's value and splits its gradient: `a` of it reaches the prior,
     /// `1 - a` the recogniser.

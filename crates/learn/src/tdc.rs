@@ -154,15 +154,9 @@ impl TdcConfig {
 
     fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));
-        if self.steps == 0 {
-            return bad("TDC steps must be at least 1 (0 trains nothing)".into());
-        }
-        if self.batch == 0 {
-            return bad("TDC batch must be positive".into());
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return bad(format!("TDC lr must be positive, got {}", self.lr));
-        }
+        checkpoint::run_settings!(self)
+            .check()
+            .or_else(|m| bad(format!("TDC {m}")))?;
         for (name, v) in [
             ("neg_fraction", self.neg_fraction),
             ("reverse_fraction", self.reverse_fraction),
@@ -170,15 +164,6 @@ impl TdcConfig {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("TDC {name} must be in [0, 1], got {v}"));
             }
-        }
-        if !(0.0..1.0).contains(&self.val_fraction) {
-            return bad(format!(
-                "TDC val_fraction must be in [0, 1), got {}",
-                self.val_fraction
-            ));
-        }
-        if self.eval_every == 0 || self.checkpoint_every == 0 {
-            return bad("TDC eval_every and checkpoint_every must be positive".into());
         }
         Ok(())
     }
@@ -211,7 +196,17 @@ impl TdcDims {
                 "TDC sizes must be positive, got {self:?}"
             )));
         }
-        Ok(())
+        crate::model::refuse_oversized(
+            "TDC",
+            self.parameters(),
+            "hidden, layers, embed or pair_hidden",
+        )
+    }
+
+    /// Weights and biases of the network these sizes make: two towers and the pair head.
+    fn parameters(&self) -> u128 {
+        use crate::model::dense_parameters;
+        2 * dense_parameters(&self.tower_sizes()) + dense_parameters(&self.head_sizes())
     }
 
     fn tower_sizes(&self) -> Vec<usize> {
@@ -1352,6 +1347,28 @@ fn argmax(p: &[f32; NUM_BINS]) -> usize {
 mod tests {
     use super::*;
     use crate::synthetic;
+
+    #[test]
+    fn a_tdcs_parameter_count_is_its_networks_and_an_oversized_one_is_refused() {
+        let dims = TdcDims {
+            state_dim: 7,
+            hidden: 16,
+            layers: 2,
+            embed: 8,
+            pair_hidden: 12,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let net = TdcNet::new(&dims, Source::Init(&mut rng), &Device::Cpu).unwrap();
+        let count: usize = net.params.vars.iter().map(|(_, v)| v.elem_count()).sum();
+        assert_eq!(dims.parameters(), count as u128);
+        dims.validate().unwrap();
+        let huge = TdcDims {
+            hidden: 100_000,
+            ..dims
+        };
+        let e = huge.validate().unwrap_err().to_string();
+        assert!(e.contains("the TDC network would have"), "{e}");
+    }
 
     /// Below `EXP_ZERO_BELOW` the exponential is at most the smallest subnormal.
     #[test]

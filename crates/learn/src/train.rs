@@ -249,20 +249,15 @@ impl TrainConfig {
 
     fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));
-        if self.steps == 0 {
-            return bad("steps must be at least 1 (0 trains nothing)".into());
-        }
-        if self.batch == 0 || self.steps_per_window == 0 {
-            return bad("batch and steps_per_window must be positive".into());
+        checkpoint::run_settings!(self).check().or_else(bad)?;
+        if self.steps_per_window == 0 {
+            return bad("steps_per_window must be positive".into());
         }
         if self.chunk == 0 || self.chunk >= self.window_min {
             return bad(format!(
                 "chunk must be in 1..window_min ({}), got {}",
                 self.window_min, self.chunk
             ));
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return bad(format!("lr must be positive, got {}", self.lr));
         }
         if let Some(f) = self.lr_final
             && !(f >= 0.0 && f <= self.lr)
@@ -304,15 +299,6 @@ impl TrainConfig {
                 "prior_fraction {} applies to the Play-LMP's latent plans; arch {:?} has none",
                 self.prior_fraction, self.arch
             ));
-        }
-        if !(0.0..1.0).contains(&self.val_fraction) {
-            return bad(format!(
-                "val_fraction must be in [0, 1), got {}",
-                self.val_fraction
-            ));
-        }
-        if self.eval_every == 0 || self.checkpoint_every == 0 {
-            return bad("eval_every and checkpoint_every must be positive".into());
         }
         Ok(())
     }
