@@ -438,8 +438,8 @@ struct BenchArgs {
     greedy: bool,
     /// Factor on each logistic's scale when an action is drawn, in place of the policy
     /// folder's own (`belt policy configure`; 1: the learned distribution, 0: the drawn
-    /// component's mean).
-    #[arg(long)]
+    /// component's mean). Not with --greedy, which draws nothing.
+    #[arg(long, conflicts_with = "greedy")]
     noise_scale: Option<f32>,
     /// Shortest rollout (control steps); a task whose scripted execution took longer gets
     /// that long. The benchmark's default is 96.

@@ -635,9 +635,24 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
     }
     // A plan written before plans named their policy: its latents still tell a Play-LMP's
     // plan (a latent per task) from a GCBC's (none).
+    let other = plan
+        .edges
+        .iter()
+        .enumerate()
+        .find(|(_, e)| e.z.len() != policy.latent_dim());
+    if let (Some((k, e)), Some(_)) = (other, &plan.policy) {
+        bail!(
+            "{}'s edge {k} carries a {}-entry latent plan, and the policy it was planned with \
+             ({}) takes {}: the plan was changed after `belt plan` wrote it; give a plan as \
+             `belt plan --out` writes it",
+            args.plan.display(),
+            e.z.len(),
+            policy_dir.display(),
+            policy.latent_dim()
+        );
+    }
     if plan.policy.is_none() {
-        let other = plan.edges.iter().find(|e| e.z.len() != policy.latent_dim());
-        if let Some(latent) = other.map(|e| e.z.len()) {
+        if let Some(latent) = other.map(|(_, e)| e.z.len()) {
             bail!(
                 "{} names no policy (it was written before plans did), and its tasks carry \
                  {latent}-entry latent plans while the policy in {} takes {}; give the policy \
@@ -800,8 +815,8 @@ pub struct EvalArgs {
     planner: PlannerArgs,
     #[command(flatten)]
     models: ModelArgs,
-    /// Only the chains at positions p with p % n == k.
-    #[arg(long, default_value = "0/1")]
+    /// Only the chains at positions p with p % n == k (given as k/n).
+    #[arg(long, default_value = "0/1", allow_hyphen_values = true)]
     shard: String,
     /// Results file (JSONL; a rerun skips what is already there).
     #[arg(long)]

@@ -322,6 +322,21 @@ fn a_task_model_plan_is_written_executed_and_reported() {
         &|v| v["states"][1] = serde_json::json!([0.0, 1.0, 2.0]),
         "predicted state 1 has 3 entries",
     );
+    refused(
+        &|v| v["edges"][0]["task"]["goal"][2] = 1e30.into(),
+        "edge 0's goal entry 2",
+    );
+    // A latent plan the policy it names does not take is named by its edge.
+    let mut v = plan_v.clone();
+    v["edges"][0]["z"] = serde_json::json!(vec![0.0; 16]);
+    std::fs::write(&edited, v.to_string()).unwrap();
+    let out = belt(&["execute", edited.to_str().unwrap(), "--replays", "1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("edge 0 carries a 16-entry latent plan"),
+        "{}",
+        stderr(&out)
+    );
 
     let res = tmp.path().join("r.jsonl");
     let r = res.to_str().unwrap();

@@ -330,17 +330,8 @@ impl GoalBank {
                     g.len()
                 )));
             }
-            // Every entry of a playground state is a position, angle or light level, well
-            // inside +-1000.
-            if let Some((j, v)) = g
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !v.is_finite() || v.abs() > 1e3)
-            {
-                return Err(bad(format!(
-                    "goal {k}'s entry {j} ({}) is {v}, which no playground state has",
-                    crate::layout::layout_info().names[j]
-                )));
+            if let Some(why) = implausible_entry(g) {
+                return Err(bad(format!("goal {k}'s {why}")));
             }
         }
         Ok(bank)
@@ -774,6 +765,21 @@ impl PlanOutput {
                     e.task.goal.len()
                 ));
             }
+            if let Some(why) = implausible_entry(&e.task.goal) {
+                return Err(format!("edge {k}'s goal {why}"));
+            }
+            if let Some(j) = e.z.iter().position(|z| !z.is_finite()) {
+                return Err(format!(
+                    "edge {k}'s latent plan entry {j} is {}, not a number",
+                    e.z[j]
+                ));
+            }
+            if let Some(j) = e.task.noise.iter().position(|z| !z.is_finite()) {
+                return Err(format!(
+                    "edge {k}'s latent plan noise entry {j} is {}, not a number",
+                    e.task.noise[j]
+                ));
+            }
         }
         if self.solved && self.edges.is_empty() {
             return Err("it is marked solved but has no edges".into());
@@ -805,6 +811,20 @@ impl PlanOutput {
         }
         Ok(())
     }
+}
+
+/// The first entry of the playground state `x` that no playground state has, said as "entry
+/// J (name) is V, which no playground state has": every entry is a position, angle or light
+/// level, well inside ±1000.
+fn implausible_entry(x: &[f32]) -> Option<String> {
+    let (j, v) = x
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !v.is_finite() || v.abs() > 1e3)?;
+    let name = crate::layout::layout_info().names[j].clone();
+    Some(format!(
+        "entry {j} ({name}) is {v}, which no playground state has"
+    ))
 }
 
 /// The hashes of the models a plan uses beside its policy (`None`: not used, or not known).
