@@ -100,6 +100,9 @@ impl FreshArgs {
         let policy = load_policy(&self.policy)
             .with_context(|| format!("loading the policy in {}", self.policy.display()))?;
         check_policy(&policy)?;
+        if let Some(w) = &self.work {
+            crate::check_output_folder("--work", w)?;
+        }
         let (work, temporary) = match &self.work {
             Some(w) => (w.clone(), false),
             None => (

@@ -53,6 +53,7 @@ pub struct PlayArgs {
 
 /// Run `belt play`.
 pub fn play(args: &PlayArgs) -> Result<()> {
+    crate::check_output_folder("--out", &args.out)?;
     let total = (args.minutes.max(0.0) * 60.0 * 30.0).round() as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
@@ -662,6 +663,7 @@ fn say_resumed(resumed: usize, count: usize, what: &str, out: &Path) {
 
 /// Run `belt rollouts`: collect D_π.
 pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
+    crate::check_output_folder("--out", &args.out)?;
     let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
     let bar = ProgressBar::new(args.count as u64);
@@ -729,6 +731,7 @@ pub struct CorrectionsArgs {
 
 /// Run `belt corrections`: corrective play from the policy's own states.
 pub fn corrections(args: &CorrectionsArgs) -> Result<()> {
+    crate::check_output_folder("--out", &args.out)?;
     let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
     let bar = ProgressBar::new(args.episodes as u64);
