@@ -201,14 +201,24 @@ fn check_place(flag: &str, path: &std::path::Path, dir: &std::path::Path) -> Res
             existing.display()
         );
     }
-    let probe = existing.join(format!(".belt-write-check-{}", std::process::id()));
-    std::fs::create_dir(&probe).map_err(|e| {
-        anyhow::anyhow!(
-            "{flag} {}: nothing can be written in {}: {e}",
-            path.display(),
-            existing.display()
-        )
-    })?;
+    // A name of this process and this instant, so that two runs (or a killed run's probe)
+    // do not meet; another try where one does.
+    let mut tries = 0;
+    let probe = loop {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let probe = existing.join(format!(".belt-write-check-{}-{nanos}", std::process::id()));
+        match std::fs::create_dir(&probe) {
+            Ok(()) => break probe,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && tries < 8 => tries += 1,
+            Err(e) => anyhow::bail!(
+                "{flag} {}: nothing can be written in {}: {e}",
+                path.display(),
+                existing.display()
+            ),
+        }
+    };
     std::fs::remove_dir(&probe)
         .map_err(|e| anyhow::anyhow!("removing the write check {}: {e}", probe.display()))
 }

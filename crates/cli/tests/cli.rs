@@ -127,6 +127,14 @@ fn an_error_that_quotes_its_cause_is_not_followed_by_it_again() {
     ]);
     assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
     assert!(err.contains("missing.jsonl"), "{err}");
+    // A folder given as a results file is said to be one, once.
+    let err = fails(&[
+        "report",
+        dir.path().to_str().unwrap(),
+        "--out",
+        dir.path().join("report").to_str().unwrap(),
+    ]);
+    assert_eq!(err.matches("a folder or a device").count(), 1, "{err}");
 }
 
 #[test]

@@ -982,8 +982,10 @@ fn settings_differ(have: &serde_json::Value, want: &serde_json::Value) -> Option
 /// ([`std::fs::File::try_lock`], `flock` on Unix), which the kernel drops when the process
 /// ends however it ends, so a killed run's lock is free to the next run without any guess
 /// about whether its process still runs. The file also names the holder's process id, for
-/// the message a second run gets, and is removed when the run ends.
+/// the message a second run gets, and on Unix is removed when the run ends (elsewhere it
+/// stays, unlocked).
 struct ResultsLock {
+    #[cfg_attr(not(unix), allow(dead_code))]
     path: std::path::PathBuf,
     /// The locked file; closing it releases the lock.
     _file: std::fs::File,
@@ -1036,7 +1038,7 @@ impl ResultsLock {
                 .truncate(false)
                 .open(&path)
                 .map_err(io)?;
-            match file.try_lock() {
+            match try_lock_briefly(&file) {
                 Ok(()) => {}
                 Err(std::fs::TryLockError::WouldBlock) => {
                     let holder = std::fs::read_to_string(&path).unwrap_or_default();
@@ -1068,6 +1070,20 @@ impl ResultsLock {
             reason: format!("its lock {} keeps being replaced", path.display()),
         })
     }
+}
+
+/// [`std::fs::File::try_lock`], tried again for a moment when it would block: `belt report`
+/// takes the lock shared for an instant to see whether a run holds it, which is no run.
+fn try_lock_briefly(file: &std::fs::File) -> std::result::Result<(), std::fs::TryLockError> {
+    for _ in 0..20 {
+        match file.try_lock() {
+            Err(std::fs::TryLockError::WouldBlock) => {
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            other => return other,
+        }
+    }
+    file.try_lock()
 }
 
 impl Drop for ResultsLock {

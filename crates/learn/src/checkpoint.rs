@@ -262,7 +262,6 @@ macro_rules! run_settings {
             lr: $c.lr,
             grad_clip: $c.grad_clip,
             val_fraction: $c.val_fraction,
-            val_batches: $c.val_batches,
             eval_every: $c.eval_every,
             checkpoint_every: $c.checkpoint_every,
         }
@@ -277,7 +276,6 @@ pub(crate) struct RunSettings {
     pub(crate) lr: f64,
     pub(crate) grad_clip: f64,
     pub(crate) val_fraction: f64,
-    pub(crate) val_batches: usize,
     pub(crate) eval_every: usize,
     pub(crate) checkpoint_every: usize,
 }
@@ -303,13 +301,6 @@ impl RunSettings {
         if !(0.0..1.0).contains(&self.val_fraction) {
             return Err(format!(
                 "val_fraction must be in [0, 1), got {}",
-                self.val_fraction
-            ));
-        }
-        if self.val_fraction > 0.0 && self.val_batches == 0 {
-            return Err(format!(
-                "val_batches 0 would evaluate none of the {} held out; give at least 1, or \
-                 val_fraction 0 to hold nothing out",
                 self.val_fraction
             ));
         }
@@ -651,7 +642,6 @@ mod tests {
             lr: 1e-3,
             grad_clip: 1.0,
             val_fraction: 0.1,
-            val_batches: 2,
             eval_every: 5,
             checkpoint_every: 5,
         };
@@ -661,12 +651,6 @@ mod tests {
             ..ok()
         };
         assert_eq!(no_clip.check(), Ok(()));
-        let no_split = RunSettings {
-            val_fraction: 0.0,
-            val_batches: 0,
-            ..ok()
-        };
-        assert_eq!(no_split.check(), Ok(()));
         for (bad, says) in [
             (
                 RunSettings {
@@ -681,13 +665,6 @@ mod tests {
                     ..ok()
                 },
                 "grad_clip must be",
-            ),
-            (
-                RunSettings {
-                    val_batches: 0,
-                    ..ok()
-                },
-                "val_batches 0",
             ),
             (RunSettings { lr: 0.0, ..ok() }, "lr must be positive"),
             (RunSettings { steps: 0, ..ok() }, "steps must be at least 1"),

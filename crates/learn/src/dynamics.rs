@@ -287,9 +287,22 @@ impl DynamicsDims {
         }
         crate::model::refuse_oversized(
             self.kind.noun(),
-            crate::model::dense_parameters(&self.sizes()),
+            self.parameters(),
             "hidden, layers or components",
         )
+    }
+
+    /// Weights and biases of the network these sizes make (counted without building the
+    /// list of [`DynamicsDims::sizes`], in `u128`).
+    fn parameters(&self) -> u128 {
+        let w = |v: usize| v as u128;
+        let (s, k) = (w(self.state_dim), w(self.components));
+        let input = match self.kind {
+            DynamicsKind::TaskModel => 2 * s + w(self.latent_dim) + 1,
+            DynamicsKind::ActionModel => s + w(self.action_dim),
+        };
+        let output = if k == 1 { s } else { k.saturating_mul(s + 1) };
+        crate::model::mlp_parameters(input, w(self.hidden), w(self.layers), output)
     }
 }
 
@@ -1499,7 +1512,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let net = DeltaNet::new(&dims, Source::Init(&mut rng), &Device::Cpu).unwrap();
         let count: usize = net.params.vars.iter().map(|(_, v)| v.elem_count()).sum();
-        assert_eq!(crate::model::dense_parameters(&dims.sizes()), count as u128);
+        assert_eq!(dims.parameters(), count as u128);
         let huge = DynamicsDims {
             layers: 1_000,
             hidden: 1_000,

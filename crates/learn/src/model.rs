@@ -141,26 +141,39 @@ impl ModelDims {
 
     /// Weights and biases of the policy network these sizes make: the decoder, and for a
     /// Play-LMP the prior and the encoder.
+    /// Counted in `u128` from the sizes themselves, so that no size a configuration can give
+    /// overflows the count ([`ModelDims::head_dim`] and [`ModelDims::decoder_input`] in
+    /// `usize` are for the sizes this count has accepted).
     pub fn parameters(&self) -> u128 {
-        let (s, a, h, z) = (self.state_dim, self.action_dim, self.hidden, self.z_dim());
-        let stack = |input: usize, output: usize| {
-            let mut sizes = vec![input];
-            sizes.extend(std::iter::repeat_n(h, self.layers));
-            sizes.push(output);
-            dense_parameters(&sizes)
-        };
-        let decoder = stack(self.decoder_input(), self.head_dim());
+        let w = |v: usize| v as u128;
+        let (s, a, h, z) = (
+            w(self.state_dim),
+            w(self.action_dim),
+            w(self.hidden),
+            w(self.z_dim()),
+        );
+        let layers = w(self.layers);
+        let (m, entries) = (w(self.mixtures), w(self.chunk) * a);
+        let logits = if self.shared_mixture { m } else { a * m };
+        let extra = w(usize::from(self.history) + usize::from(self.goal_offset));
+        let input = (2 + extra) * s + z + w(self.offsets.len());
+        let decoder = mlp_parameters(input, h, layers, logits + 2 * entries * m);
         if self.arch == Arch::Gcbc {
             return decoder;
         }
-        let (c, k) = (self.enc_channels as u128, self.enc_kernel as u128);
-        let convs: u128 = (0..self.enc_convs)
-            .map(|i| {
-                let cin = if i == 0 { (s + a) as u128 } else { c };
-                c * k * cin + c
-            })
-            .sum();
-        decoder + stack(2 * s, 2 * z) + convs + dense_parameters(&[self.enc_channels, h, 2 * z])
+        // The first convolution reads the state and action, the others its channels.
+        let (c, k, convs) = (w(self.enc_channels), w(self.enc_kernel), w(self.enc_convs));
+        let first = c.saturating_mul(k).saturating_mul(s + a).saturating_add(c);
+        let others = c.saturating_mul(k).saturating_mul(c).saturating_add(c);
+        let encoder = first.saturating_add(others.saturating_mul(convs.saturating_sub(1)));
+        [
+            decoder,
+            mlp_parameters(2 * s, h, layers, 2 * z),
+            encoder,
+            mlp_parameters(c, h, 1, 2 * z),
+        ]
+        .into_iter()
+        .fold(0, u128::saturating_add)
     }
 
     pub(crate) fn validate(&self) -> Result<()> {
@@ -217,12 +230,18 @@ pub(crate) enum Source<'a> {
 /// a size past it is refused with an error rather than left to run out of memory.
 pub(crate) const MAX_PARAMETERS: u128 = 500_000_000;
 
-/// Weights and biases of fully connected layers of `sizes` (input first).
-pub(crate) fn dense_parameters(sizes: &[usize]) -> u128 {
-    sizes
-        .windows(2)
-        .map(|w| (w[0] as u128 + 1) * w[1] as u128)
-        .sum()
+/// Weights and biases of fully connected layers from `input` through `layers` hidden
+/// layers of `hidden` units to `output`, saturating rather than wrapping for sizes no
+/// network has.
+pub(crate) fn mlp_parameters(input: u128, hidden: u128, layers: u128, output: u128) -> u128 {
+    let dense = |from: u128, to: u128| from.saturating_add(1).saturating_mul(to);
+    if layers == 0 {
+        return dense(input, output);
+    }
+    let middle = dense(hidden, hidden).saturating_mul(layers - 1);
+    dense(input, hidden)
+        .saturating_add(middle)
+        .saturating_add(dense(hidden, output))
 }
 
 /// Refuses a `what` network of more than [`MAX_PARAMETERS`] parameters, naming the
@@ -794,6 +813,21 @@ mod tests {
             e.contains("the policy network would have") && e.contains("give smaller hidden"),
             "{e}"
         );
+        // Sizes no network has are counted without wrapping round to a small count.
+        for absurd in [
+            ModelDims {
+                mixtures: usize::MAX,
+                ..dims(Arch::Lmp)
+            },
+            ModelDims {
+                layers: usize::MAX,
+                enc_convs: usize::MAX,
+                ..dims(Arch::Lmp)
+            },
+        ] {
+            assert!(absurd.parameters() > MAX_PARAMETERS, "{absurd:?}");
+            assert!(absurd.validate().is_err());
+        }
     }
 
     /// KL balancing keeps the KL's value and splits its gradient: `a` of it reaches the prior,

@@ -205,8 +205,12 @@ impl TdcDims {
 
     /// Weights and biases of the network these sizes make: two towers and the pair head.
     fn parameters(&self) -> u128 {
-        use crate::model::dense_parameters;
-        2 * dense_parameters(&self.tower_sizes()) + dense_parameters(&self.head_sizes())
+        use crate::model::mlp_parameters;
+        let w = |v: usize| v as u128;
+        let (hidden, layers, embed) = (w(self.hidden), w(self.layers), w(self.embed));
+        let tower = mlp_parameters(w(self.state_dim), hidden, layers, embed);
+        let head = mlp_parameters(2 * embed, w(self.pair_hidden), 1, w(NUM_BINS));
+        tower.saturating_mul(2).saturating_add(head)
     }
 
     fn tower_sizes(&self) -> Vec<usize> {
@@ -1368,12 +1372,18 @@ mod tests {
         };
         let e = huge.validate().unwrap_err().to_string();
         assert!(e.contains("the TDC network would have"), "{e}");
+        let absurd = TdcDims {
+            layers: usize::MAX,
+            ..dims
+        };
+        assert!(absurd.validate().is_err());
     }
 
     /// Below `EXP_ZERO_BELOW` the exponential is at most the smallest subnormal.
     #[test]
     fn exp_is_at_most_the_smallest_subnormal_below_the_threshold() {
-        assert!((EXP_ZERO_BELOW - (2f32.powi(-149)).ln()).abs() < 1e-4);
+        // The smallest subnormal, 2^-149, from its bits (a debug build's powi gives 0).
+        assert!((EXP_ZERO_BELOW - f32::from_bits(1).ln()).abs() < 1e-4);
         assert!(f64::from(EXP_ZERO_BELOW.next_down()).exp() < f64::from(f32::from_bits(1)));
         assert!(f64::from(EXP_ZERO_BELOW.next_up()).exp() >= f64::from(f32::from_bits(1)) * 0.999);
     }
