@@ -546,12 +546,11 @@ pub fn policy(args: &PolicyArgs) -> Result<()> {
 
 /// `belt policy trace`.
 fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bool) -> Result<()> {
-    crate::refuse_writing_over_inputs(
+    crate::check_output_file(
         "--out",
         out,
         &[("the traced policy's folder", &bench.model)],
     )?;
-    crate::check_output_file("--out", out)?;
     let (policy, cfg) = bench.load()?;
     let mut tasks = match tasks {
         Some(spec) => crate::skills::parse_tasks(spec, "--tasks")?,

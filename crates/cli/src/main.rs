@@ -147,11 +147,17 @@ pub(crate) fn write_output(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
     Ok(belt_learn::data::write_atomic(path, bytes)?)
 }
 
-/// Checks, before a run's work, that the file `path` given as `flag` can be written where
-/// [`write_output`] will write it: no folder or special file stands in its place, none of its folders is a
-/// file, and the nearest of them that exists takes new entries. The check leaves nothing
-/// behind. A bad place is named now, rather than after the work, which would then be lost.
-pub(crate) fn check_output_file(flag: &str, path: &std::path::Path) -> Result<()> {
+/// Checks, before a run's work, that the file `path` given as `flag` is none of the run's
+/// `inputs` ([`refuse_writing_over_inputs`]) and can be written where [`write_output`] will
+/// write it: no folder or special file stands in its place, none of its folders is a file,
+/// and the nearest of them that exists takes new entries. The check leaves nothing behind.
+/// A bad place is named now, rather than after the work, which would then be lost.
+pub(crate) fn check_output_file(
+    flag: &str,
+    path: &std::path::Path,
+    inputs: &[(&str, impl AsRef<std::path::Path>)],
+) -> Result<()> {
+    refuse_writing_over_inputs(flag, path, inputs)?;
     if path.is_dir() {
         anyhow::bail!(
             "{flag} {} is a folder; give the path of a file (new or existing)",
@@ -201,26 +207,21 @@ fn check_place(flag: &str, path: &std::path::Path, dir: &std::path::Path) -> Res
             existing.display()
         );
     }
-    // A name of this process and this instant, so that two runs (or a killed run's probe)
-    // do not meet; another try where one does.
-    let mut tries = 0;
-    let probe = loop {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        let probe = existing.join(format!(".belt-write-check-{}-{nanos}", std::process::id()));
-        match std::fs::create_dir(&probe) {
-            Ok(()) => break probe,
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && tries < 8 => tries += 1,
-            Err(e) => anyhow::bail!(
+    // A uniquely named folder (tempfile's), so that two runs do not meet.
+    let probe = tempfile::Builder::new()
+        .prefix(".belt-write-check-")
+        .tempdir_in(existing)
+        .map_err(|e| {
+            anyhow::anyhow!(
                 "{flag} {}: nothing can be written in {}: {e}",
                 path.display(),
                 existing.display()
-            ),
-        }
-    };
-    std::fs::remove_dir(&probe)
-        .map_err(|e| anyhow::anyhow!("removing the write check {}: {e}", probe.display()))
+            )
+        })?;
+    let shown = probe.path().display().to_string();
+    probe
+        .close()
+        .map_err(|e| anyhow::anyhow!("removing the write check {shown}: {e}"))
 }
 
 /// Creates the output folder `dir` (and its parents); a file in its place is named as such.

@@ -262,12 +262,11 @@ pub fn goals(args: &GoalsArgs) -> Result<()> {
             args.count
         );
     }
-    crate::refuse_writing_over_inputs(
+    crate::check_output_file(
         "--out",
         &args.out,
         &[("the D_π folder the goals are drawn from", &args.data)],
     )?;
-    crate::check_output_file("--out", &args.out)?;
     let bank = if args.completions {
         GoalBank::draw_completions(&args.data, args.count, args.seed)
     } else {
@@ -399,8 +398,7 @@ fn unused_cutoff_settings(
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
     if let Some(out) = &args.out {
-        crate::refuse_writing_over_inputs("--out", out, &args.models.inputs())?;
-        crate::check_output_file("--out", out)?;
+        crate::check_output_file("--out", out, &args.models.inputs())?;
     }
     if let Some(dir) = &args.frames {
         crate::check_output_folder("--frames", dir)?;
@@ -590,8 +588,7 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             model_args.inputs()
         };
         inputs.insert(0, ("the plan being executed", args.plan.clone()));
-        crate::refuse_writing_over_inputs("--trace", t, &inputs)?;
-        crate::check_output_file("--trace", t)?;
+        crate::check_output_file("--trace", t, &inputs)?;
     }
     if let Some(dir) = &args.frames {
         crate::check_output_folder("--frames", dir)?;
@@ -904,7 +901,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             Method::Lmp | Method::ChainLmp { .. } => None,
         })
         .collect();
-    crate::check_output_file("--out", &args.out)?;
+    crate::check_output_file("--out", &args.out, &[] as &[(&str, &Path)])?;
     let models = args
         .models
         .load(need_tdc, &learned, &args.planner.durations)?;
