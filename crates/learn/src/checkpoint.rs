@@ -326,7 +326,6 @@ pub(crate) struct Checkpoints {
     eval_every: usize,
     checkpoint_every: usize,
     start_step: usize,
-    last_saved: usize,
     last_good: Option<PathBuf>,
 }
 
@@ -347,7 +346,6 @@ impl Checkpoints {
             eval_every,
             checkpoint_every,
             start_step,
-            last_saved: start_step,
             last_good: resumed,
         }
     }
@@ -381,22 +379,11 @@ impl Checkpoints {
         step < self.steps
     }
 
-    /// After the loop ended at `step`: writes that step's training checkpoint with `write`
-    /// unless it stands (written by [`Checkpoints::after_step`], or resumed from by a run
-    /// that had nothing left to train).
-    pub(crate) fn write_last(
-        &mut self,
-        step: usize,
-        write: impl FnOnce(&Path) -> Result<()>,
-    ) -> Result<()> {
-        if self.last_saved != step || self.last_good.is_none() {
-            self.write(step, write)?;
-        }
-        Ok(())
-    }
-
-    /// The run's model after [`Checkpoints::write_last`]: the last checkpoint of a run that
-    /// was interrupted, else `final_dir` as [`write_final_model`] leaves it.
+    /// The run's model when the loop has ended at `step`: the last checkpoint of a run that
+    /// was interrupted, else `final_dir` as [`write_final_model`] leaves it. The loop's last
+    /// step, or the step it stopped at, always has its checkpoint
+    /// ([`Checkpoints::after_step`]), and a run with nothing left to train has the one it
+    /// resumed from.
     pub(crate) fn model_dir(
         self,
         step: usize,
@@ -418,7 +405,6 @@ impl Checkpoints {
             std::fs::remove_dir_all(old).map_err(io_err(old))?;
         }
         self.last_good = Some(dir);
-        self.last_saved = step;
         Ok(())
     }
 }
@@ -689,7 +675,6 @@ mod tests {
         // Steps 3 and 6 were due, 7 was told to stop; the newest two stand.
         assert_eq!(steps_under(&root), [6, 7]);
         assert_eq!(c.last_good(), Some(step_dir(&root, 7).as_path()));
-        c.write_last(7, |_| panic!("step 7 stands")).unwrap();
         assert!(c.interrupted(7));
         let final_dir = tmp.path().join("model");
         let dir = c
@@ -702,22 +687,12 @@ mod tests {
             c.after_step(step, false, write).unwrap();
         }
         assert_eq!(steps_under(&root), [9, 10]);
-        c.write_last(10, |_| panic!("step 10 stands")).unwrap();
         assert!(!c.interrupted(10));
         let dir = c
             .model_dir(10, final_dir.clone(), ("w", "c"), write)
             .unwrap();
         assert_eq!(dir, final_dir);
         assert!(final_dir.is_dir());
-        // A finished run rerun trains nothing and writes no checkpoint over the one it
-        // resumed from; one that has none to stand for its last step writes it.
-        let mut c = Checkpoints::new(root.clone(), (10, 4, 3), 10, Some(step_dir(&root, 10)));
-        c.write_last(10, |_| panic!("resumed from step 10"))
-            .unwrap();
-        let other = tmp.path().join("other");
-        let mut c = Checkpoints::new(other.clone(), (10, 4, 3), 0, None);
-        c.write_last(0, write).unwrap();
-        assert_eq!(steps_under(&other), [0]);
     }
 
     #[test]

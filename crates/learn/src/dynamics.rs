@@ -1161,9 +1161,6 @@ fn train_dynamics(
         }
     }
     let m = (last_train, last_val, last_rmse);
-    checkpoints.write_last(step, |dir| {
-        save(&net, &adam, dir, true, step, m, &acc, &mut base)
-    })?;
     let interrupted = checkpoints.interrupted(step);
     let model_dir =
         checkpoints.model_dir(step, out_dir.join(kind.dir_name()), kind.files(), |dir| {

@@ -773,9 +773,6 @@ pub fn train_tdc(
         }
     }
     let m = (last_train, last_val, last_val_acc);
-    checkpoints.write_last(step, |dir| {
-        save(&net, &adam, dir, true, step, m, &acc, &mut base)
-    })?;
     let interrupted = checkpoints.interrupted(step);
     let tdc_dir = checkpoints.model_dir(
         step,

@@ -1223,15 +1223,14 @@ pub fn train_on_data(
         });
         let stop = flow.is_break();
         checkpoints.after_step(step, stop, |dir| {
-            let (t, v) = (last_train, last_val);
             save(
                 &model,
                 &adam,
                 ema.as_ref(),
                 dir,
                 step,
-                t,
-                v,
+                last_train,
+                last_val,
                 &acc,
                 &mut base_cfg,
             )
@@ -1240,20 +1239,6 @@ pub fn train_on_data(
             break;
         }
     }
-    checkpoints.write_last(step, |dir| {
-        let (t, v) = (last_train, last_val);
-        save(
-            &model,
-            &adam,
-            ema.as_ref(),
-            dir,
-            step,
-            t,
-            v,
-            &acc,
-            &mut base_cfg,
-        )
-    })?;
 
     let interrupted = checkpoints.interrupted(step);
     let policy_dir = checkpoints.model_dir(
