@@ -352,7 +352,7 @@ pub struct EvalRecord {
     #[serde(default)]
     pub policy: Option<String>,
     /// The run's settings ([`run_settings`]: seed, replays, planner and baseline settings,
-    /// the TDC and goal samples used; absent in records written before the field existed).
+    /// the TDC, task and action models and goal samples used; absent in records written before the field existed).
     /// A rerun into the same file must use the same settings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settings: Option<serde_json::Value>,
