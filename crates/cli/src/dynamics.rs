@@ -4,12 +4,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use belt_eval::layout::{layout_info, load_action_model, load_policy};
-use belt_eval::model_checks::{FreshData, action_model_check, fresh_check_data, task_model_check};
+use belt_eval::model_checks::{
+    FRESH_FILE, FreshData, FreshStage, action_model_check, fresh_check_data, task_model_check,
+};
 use belt_learn::{
     DynamicsConfig, DynamicsTrainReport, PlayData, Policy, RolloutData, TaskModel, progress_bar,
     train_action_model, train_task_model,
 };
 use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::learn::TrainCommon;
 
@@ -76,7 +79,9 @@ pub(crate) struct FreshArgs {
     /// Seed of the fresh data (the default models were trained on seed-0 data).
     #[arg(long, default_value_t = FreshData::default().seed)]
     pub(crate) seed: u64,
-    /// Keep the fresh data in this folder (default: a temporary folder, removed afterwards).
+    /// Keep the fresh data in this folder (default: a temporary folder, removed afterwards). A
+    /// later check with the same fresh-data settings and policy uses it and makes none, or
+    /// finishes what an interrupted one left.
     #[arg(long)]
     work: Option<PathBuf>,
 }
@@ -103,12 +108,17 @@ impl FreshArgs {
         if let Some(w) = &self.work {
             crate::check_output_folder("--work", w)?;
         }
-        let (work, temporary) = match &self.work {
-            Some(w) => (w.clone(), false),
-            None => (
-                std::env::temp_dir().join(format!("belt-model-check-{}", std::process::id())),
-                true,
-            ),
+        // Without --work, a new temporary folder, removed when `temporary` is dropped.
+        let temporary;
+        let work = match &self.work {
+            Some(w) => w.clone(),
+            None => {
+                temporary = tempfile::Builder::new()
+                    .prefix("belt-model-check-")
+                    .tempdir()
+                    .context("making a temporary folder for the fresh check data")?;
+                temporary.path().to_path_buf()
+            }
         };
         let fresh = FreshData {
             play_minutes: self.play_minutes,
@@ -116,19 +126,41 @@ impl FreshArgs {
             seed: self.seed,
         };
         eprintln!(
-            "making fresh data: {} min of play and {} rollouts (seed {}) in {}",
+            "fresh data: {} min of play and {} rollouts (seed {}) in {}",
             fresh.play_minutes,
             fresh.rollouts,
             fresh.seed,
             work.display()
         );
-        let result = fresh_check_data(&policy, &fresh, &work)
-            .context("making fresh check data")
-            .and_then(|(play, rollouts)| f(&play, &rollouts));
-        if temporary {
-            let _ = std::fs::remove_dir_all(&work);
+        let bar = ProgressBar::new(0);
+        let style = |t| ProgressStyle::with_template(t).map(|s| s.progress_chars("=> "));
+        let play_style = style("fresh play [{bar:40}] {pos}/{len} steps ({elapsed}<{eta})")?;
+        let rollouts_style = style("fresh rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?;
+        let mut shown = None;
+        let made = fresh_check_data(&policy, &fresh, &work, |stage, done, total| {
+            if shown != Some(stage) {
+                shown = Some(stage);
+                bar.set_style(match stage {
+                    FreshStage::Play => play_style.clone(),
+                    FreshStage::Rollouts => rollouts_style.clone(),
+                });
+                bar.reset();
+                bar.set_length(total);
+            }
+            bar.set_position(done);
+        })
+        .context("making fresh check data");
+        bar.finish_and_clear();
+        if let Ok(m) = &made
+            && m.reused
+        {
+            eprintln!(
+                "using the fresh data made before in {} ({} matches)",
+                work.display(),
+                FRESH_FILE
+            );
         }
-        result
+        made.and_then(|m| f(&m.play, &m.rollouts))
     }
 }
 

@@ -104,7 +104,8 @@ pub enum EvalError {
         /// What is in it (names, comma-separated).
         found: String,
     },
-    /// A results file holds records of another run (policy, chain length or settings).
+    /// A results file holds records of another run (policy, chain length or settings), or a
+    /// folder of fresh check data was made with other settings.
     #[error("{path}: {reason}")]
     OtherRun {
         /// The results file.

@@ -29,7 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::play::record_play;
-use crate::rollouts::collect_rollouts;
+use crate::rollouts::{RolloutConfig, collect_rollouts_with};
 use crate::{EvalError, Result};
 
 /// Steps of the action model's recursive check.
@@ -58,31 +58,152 @@ impl Default for FreshData {
     }
 }
 
+/// What [`fresh_check_data`] is making when it reports progress.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FreshStage {
+    /// The play, in control steps.
+    Play,
+    /// The D_π rollouts from it, in rollouts.
+    Rollouts,
+}
+
+/// The folders [`fresh_check_data`] made, or found made.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FreshFolders {
+    /// The play (`work_dir/play`).
+    pub play: PathBuf,
+    /// The D_π rollouts from it (`work_dir/rollouts`).
+    pub rollouts: PathBuf,
+    /// True if an earlier call had made them with the same settings, so nothing was made.
+    pub reused: bool,
+}
+
+/// The file in which [`fresh_check_data`] records what it makes `work_dir`'s data with.
+pub const FRESH_FILE: &str = "fresh.json";
+
 /// Records fresh play into `work_dir/play` and collects D_π rollouts of `policy` from it into
-/// `work_dir/rollouts`; returns the two folders.
+/// `work_dir/rollouts`. `progress(stage, done, total)` is called as each stage goes on, play
+/// first.
+///
+/// `work_dir/fresh.json` records what decides the data (the sizes, the seed, the play and
+/// rollout settings, the policy's weights and sampling) and whether it is complete. A later
+/// call into the same `work_dir` with the same settings uses complete data and makes nothing,
+/// or finishes what an interrupted call left: a finished stage is kept and the unfinished one
+/// resumes. A call with other settings is an error naming what differs.
 pub fn fresh_check_data(
     policy: &Policy,
     fresh: &FreshData,
     work_dir: &Path,
-) -> Result<(PathBuf, PathBuf)> {
+    mut progress: impl FnMut(FreshStage, u64, u64),
+) -> Result<FreshFolders> {
     let play = work_dir.join("play");
     let rollouts = work_dir.join("rollouts");
     let config = PlayConfig {
         seed: fresh.seed,
         ..PlayConfig::default()
     };
-    record_play(fresh.play_minutes, config, &play, |_, _| {
-        std::ops::ControlFlow::Continue(())
-    })?;
-    collect_rollouts(
-        policy,
-        &play,
-        fresh.rollouts,
-        fresh.seed,
-        &rollouts,
-        |_, _| std::ops::ControlFlow::Continue(()),
-    )?;
-    Ok((play, rollouts))
+    let rollout_config = RolloutConfig {
+        seed: fresh.seed,
+        ..RolloutConfig::default()
+    };
+    let settings = serde_json::json!({
+        "fresh": fresh,
+        "play": config,
+        "rollouts": rollout_config,
+        "policy": policy.config().weights_hash,
+        "sampling": policy.config().sampling,
+    });
+    let record_path = work_dir.join(FRESH_FILE);
+    let write_record = |complete: bool| -> Result<()> {
+        std::fs::create_dir_all(work_dir).map_err(|source| EvalError::Io {
+            path: work_dir.to_path_buf(),
+            source,
+        })?;
+        let record = serde_json::json!({ "complete": complete, "settings": settings });
+        belt_learn::data::write_json_atomic(&record_path, &record)?;
+        Ok(())
+    };
+    // Whether a stage's data is finished: its sidecar and no saved work.
+    let finished = |dir: &Path, sidecar: &str| {
+        dir.join(sidecar).is_file() && !dir.join(crate::resume::PARTIAL_DIR).exists()
+    };
+    let play_done = finished(&play, belt_learn::data::SIDECAR_FILE);
+    let rollouts_done = finished(&rollouts, belt_learn::data::ROLLOUT_SIDECAR_FILE);
+    if record_path.is_file() {
+        let bad = |reason: String| EvalError::Format {
+            path: record_path.clone(),
+            reason: format!(
+                "{reason}; remove {} to make the data afresh",
+                work_dir.display()
+            ),
+        };
+        let found: serde_json::Value = serde_json::from_str(&crate::read_input(&record_path)?)
+            .map_err(|e| bad(e.to_string()))?;
+        let (Some(complete), Some(found)) = (found["complete"].as_bool(), found.get("settings"))
+        else {
+            return Err(bad("it has no `complete` and `settings`".into()));
+        };
+        // Both sides through the same text and parser, so a float compares equal to itself.
+        let now: serde_json::Value =
+            serde_json::from_str(&settings.to_string()).map_err(|e| bad(e.to_string()))?;
+        if *found != now {
+            return Err(EvalError::OtherRun {
+                path: record_path.clone(),
+                reason: format!(
+                    "the fresh data in {} was made with other settings ({}); give another \
+                     --work folder, or remove this one to make the data afresh",
+                    work_dir.display(),
+                    belt_learn::checkpoint::differing_fields(found, &now)
+                ),
+            });
+        }
+        if complete {
+            return Ok(FreshFolders {
+                play,
+                rollouts,
+                reused: true,
+            });
+        }
+    } else {
+        // Without a record, finished data is another job's: never taken for this one's.
+        if play_done || rollouts_done {
+            let dir = if play_done { &play } else { &rollouts };
+            return Err(EvalError::OutputExists {
+                dir: dir.clone(),
+                found: format!(
+                    "finished data but no {FRESH_FILE} in {}",
+                    work_dir.display()
+                ),
+            });
+        }
+        write_record(false)?;
+    }
+    // With a record of these settings, a finished stage is kept and the other resumes.
+    if !play_done {
+        record_play(fresh.play_minutes, config, &play, |done, total| {
+            progress(FreshStage::Play, done, total);
+            std::ops::ControlFlow::Continue(())
+        })?;
+    }
+    if !rollouts_done {
+        collect_rollouts_with(
+            policy,
+            &play,
+            fresh.rollouts,
+            &rollout_config,
+            &rollouts,
+            |done, total| {
+                progress(FreshStage::Rollouts, done as u64, total as u64);
+                std::ops::ControlFlow::Continue(())
+            },
+        )?;
+    }
+    write_record(true)?;
+    Ok(FreshFolders {
+        play,
+        rollouts,
+        reused: false,
+    })
 }
 
 /// Squared errors summed, with their count, for an RMSE.
