@@ -145,8 +145,10 @@ impl FreshArgs {
                     FreshStage::Rollouts => rollouts_style.clone(),
                 });
                 bar.reset();
-                bar.set_length(total);
+                // The elapsed time goes on between the rollouts' batches.
+                bar.enable_steady_tick(std::time::Duration::from_millis(500));
             }
+            bar.set_length(total);
             bar.set_position(done);
         })
         .context("making fresh check data");

@@ -80,16 +80,21 @@ pub struct FreshFolders {
 
 /// The file in which [`fresh_check_data`] records what it makes `work_dir`'s data with.
 pub const FRESH_FILE: &str = "fresh.json";
+/// The file [`fresh_check_data`] locks while it makes or checks `work_dir`'s data.
+pub const FRESH_LOCK: &str = "fresh.lock";
 
 /// Records fresh play into `work_dir/play` and collects D_π rollouts of `policy` from it into
-/// `work_dir/rollouts`. `progress(stage, done, total)` is called as each stage goes on, play
-/// first.
+/// `work_dir/rollouts`. `progress(stage, done, total)` is called as each stage starts and goes
+/// on, play first.
 ///
 /// `work_dir/fresh.json` records what decides the data (the sizes, the seed, the play and
-/// rollout settings, the policy's weights and sampling) and whether it is complete. A later
-/// call into the same `work_dir` with the same settings uses complete data and makes nothing,
-/// or finishes what an interrupted call left: a finished stage is kept and the unfinished one
-/// resumes. A call with other settings is an error naming what differs.
+/// rollout settings, the layout, scene version and action bounds, the policy's weights and
+/// sampling) and whether it is complete. A later call into the same `work_dir` with the same
+/// settings uses complete data and makes nothing, or finishes what an interrupted call left:
+/// a finished stage is kept, and the other resumes from what it saved (or starts again where
+/// its saved work is another build's). A call with other settings is an error naming what
+/// differs, and so is a `work_dir` whose `play` or `rollouts` holds anything without a record.
+/// The call holds a lock on `work_dir/fresh.lock`: a second one at the same time is refused.
 pub fn fresh_check_data(
     policy: &Policy,
     fresh: &FreshData,
@@ -110,15 +115,18 @@ pub fn fresh_check_data(
         "fresh": fresh,
         "play": config,
         "rollouts": rollout_config,
+        "environment": crate::layout::play_meta(fresh.seed),
         "policy": policy.config().weights_hash,
         "sampling": policy.config().sampling,
     });
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| EvalError::Io { path, source }
+    };
+    std::fs::create_dir_all(work_dir).map_err(io(work_dir))?;
+    let _lock = lock_work_dir(work_dir)?;
     let record_path = work_dir.join(FRESH_FILE);
     let write_record = |complete: bool| -> Result<()> {
-        std::fs::create_dir_all(work_dir).map_err(|source| EvalError::Io {
-            path: work_dir.to_path_buf(),
-            source,
-        })?;
         let record = serde_json::json!({ "complete": complete, "settings": settings });
         belt_learn::data::write_json_atomic(&record_path, &record)?;
         Ok(())
@@ -150,14 +158,14 @@ pub fn fresh_check_data(
             return Err(EvalError::OtherRun {
                 path: record_path.clone(),
                 reason: format!(
-                    "the fresh data in {} was made with other settings ({}); give another \
-                     --work folder, or remove this one to make the data afresh",
+                    "the fresh data in {} was made with other settings ({}); check into \
+                     another folder, or remove this one to make the data afresh",
                     work_dir.display(),
                     belt_learn::checkpoint::differing_fields(found, &now)
                 ),
             });
         }
-        if complete {
+        if complete && play_done && rollouts_done {
             return Ok(FreshFolders {
                 play,
                 rollouts,
@@ -165,38 +173,60 @@ pub fn fresh_check_data(
             });
         }
     } else {
-        // Without a record, finished data is another job's: never taken for this one's.
-        if play_done || rollouts_done {
-            let dir = if play_done { &play } else { &rollouts };
-            return Err(EvalError::OutputExists {
-                dir: dir.clone(),
-                found: format!(
-                    "finished data but no {FRESH_FILE} in {}",
-                    work_dir.display()
-                ),
-            });
+        // Without a record, whatever the stage folders hold is another job's: never taken for
+        // this one's, never removed.
+        for dir in [&play, &rollouts] {
+            if std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some()) {
+                return Err(EvalError::OutputExists {
+                    dir: dir.clone(),
+                    found: format!("files but {} has no {FRESH_FILE}", work_dir.display()),
+                });
+            }
         }
         write_record(false)?;
     }
-    // With a record of these settings, a finished stage is kept and the other resumes.
+    // From here the stage folders are this record's own: a stage whose saved work cannot be
+    // resumed (another build's) is removed, to be made again from the start.
+    let start_again = |dir: &Path, e: EvalError| -> Result<()> {
+        match e {
+            EvalError::PartialJob { .. } | EvalError::OutputExists { .. } => {
+                std::fs::remove_dir_all(dir).map_err(io(dir))
+            }
+            e => Err(e),
+        }
+    };
     if !play_done {
-        record_play(fresh.play_minutes, config, &play, |done, total| {
-            progress(FreshStage::Play, done, total);
-            std::ops::ControlFlow::Continue(())
-        })?;
-    }
-    if !rollouts_done {
-        collect_rollouts_with(
-            policy,
-            &play,
-            fresh.rollouts,
-            &rollout_config,
-            &rollouts,
-            |done, total| {
-                progress(FreshStage::Rollouts, done as u64, total as u64);
+        let mut make = || {
+            record_play(fresh.play_minutes, config, &play, |done, total| {
+                progress(FreshStage::Play, done, total);
                 std::ops::ControlFlow::Continue(())
-            },
-        )?;
+            })
+        };
+        if let Err(e) = make() {
+            start_again(&play, e)?;
+            make()?;
+        }
+    }
+    // Rollouts finished from play that was not are made again too.
+    if !(rollouts_done && play_done) {
+        progress(FreshStage::Rollouts, 0, fresh.rollouts as u64);
+        let mut make = || {
+            collect_rollouts_with(
+                policy,
+                &play,
+                fresh.rollouts,
+                &rollout_config,
+                &rollouts,
+                |done, total| {
+                    progress(FreshStage::Rollouts, done as u64, total as u64);
+                    std::ops::ControlFlow::Continue(())
+                },
+            )
+        };
+        if let Err(e) = make() {
+            start_again(&rollouts, e)?;
+            make()?;
+        }
     }
     write_record(true)?;
     Ok(FreshFolders {
@@ -204,6 +234,34 @@ pub fn fresh_check_data(
         rollouts,
         reused: false,
     })
+}
+
+/// Locks `work_dir/fresh.lock` for [`fresh_check_data`] (an advisory lock, which the kernel
+/// drops when the process ends however it ends); the file stays, unlocked, afterwards.
+fn lock_work_dir(work_dir: &Path) -> Result<std::fs::File> {
+    let path = work_dir.join(FRESH_LOCK);
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(|source| EvalError::Io {
+            path: path.clone(),
+            source,
+        })?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => Err(EvalError::OtherRun {
+            path,
+            reason: format!(
+                "another check is making or reading the fresh data in {}; wait for it to end, \
+                 or check into another folder",
+                work_dir.display()
+            ),
+        }),
+        Err(std::fs::TryLockError::Error(source)) => Err(EvalError::Io { path, source }),
+    }
 }
 
 /// Squared errors summed, with their count, for an RMSE.

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 
 use belt_eval::EvalError;
 use belt_eval::layout::load_policy;
-use belt_eval::model_checks::{FRESH_FILE, FreshData, FreshFolders, FreshStage, fresh_check_data};
+use belt_eval::model_checks::{
+    FRESH_FILE, FRESH_LOCK, FreshData, FreshFolders, FreshStage, fresh_check_data,
+};
 
 fn models_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models")
@@ -99,4 +101,70 @@ fn fresh_data_reports_progress_and_is_reused_only_with_the_same_settings() {
     let err = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap_err();
     assert!(matches!(err, EvalError::OutputExists { .. }), "{err}");
     assert!(!record_path.exists());
+}
+
+#[test]
+fn fresh_data_is_made_again_where_it_is_missing_and_never_taken_from_another_job() {
+    let policy = load_policy(&models_dir().join("policy-gcbc")).unwrap();
+    let fresh = FreshData {
+        play_minutes: 0.2,
+        rollouts: 4,
+        seed: 6,
+    };
+    let work = tempfile::tempdir().unwrap();
+    let made = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap();
+    let bytes = data_bytes(&made);
+
+    // A complete record whose rollouts are gone: they are made again, the same bytes.
+    std::fs::remove_dir_all(&made.rollouts).unwrap();
+    let again = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap();
+    assert!(!again.reused);
+    assert_eq!(data_bytes(&again), bytes);
+
+    // An incomplete record whose play holds saved work it cannot resume (another build's): the
+    // play is made again from the start, the same bytes.
+    let record_path = work.path().join(FRESH_FILE);
+    let record = std::fs::read_to_string(&record_path).unwrap();
+    std::fs::write(
+        &record_path,
+        record.replace("\"complete\": true", "\"complete\": false"),
+    )
+    .unwrap();
+    std::fs::remove_dir_all(&made.play).unwrap();
+    let stale = made.play.join("partial");
+    std::fs::create_dir_all(&stale).unwrap();
+    std::fs::write(stale.join("job.json"), "{\"kind\": \"another build\"}").unwrap();
+    let again = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap();
+    assert_eq!(data_bytes(&again), bytes);
+    assert_eq!(std::fs::read_to_string(&record_path).unwrap(), record);
+
+    // Another check holding the folder's lock: refused, naming the folder.
+    let lock = std::fs::File::open(work.path().join(FRESH_LOCK)).unwrap();
+    lock.try_lock().unwrap();
+    let err = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("another check is making or reading"),
+        "{err}"
+    );
+    drop(lock);
+
+    // A record that is not one: refused, saying what to remove.
+    std::fs::write(&record_path, "{\"complete\": 1}").unwrap();
+    let err = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap_err();
+    assert!(matches!(err, EvalError::Format { .. }), "{err}");
+    assert!(err.to_string().contains("to make the data afresh"), "{err}");
+
+    // Another job's unfinished play and no record: refused, and left as it was.
+    let other = tempfile::tempdir().unwrap();
+    let partial = other.path().join("play").join("partial");
+    std::fs::create_dir_all(&partial).unwrap();
+    std::fs::write(partial.join("job.json"), "{}").unwrap();
+    let err = fresh_check_data(&policy, &fresh, other.path(), |_, _, _| {}).unwrap_err();
+    assert!(matches!(err, EvalError::OutputExists { .. }), "{err}");
+    assert!(!other.path().join(FRESH_FILE).exists());
+    assert_eq!(
+        std::fs::read_to_string(partial.join("job.json")).unwrap(),
+        "{}"
+    );
 }
