@@ -27,6 +27,7 @@ use crate::planning::{
     ChainProblem, EdgeCounts, ModelKind, Models, PlanSettings, Replanner, TreeShape, execute,
     execute_replanning, plan_chain,
 };
+use crate::run_lock::RunLock;
 use crate::{EvalError, Result};
 
 /// A method of the evaluation.
@@ -579,7 +580,7 @@ pub fn read_records_noting(paths: &[impl AsRef<Path>]) -> Result<(Vec<EvalRecord
                 p.display()
             ));
         }
-        if ResultsLock::held(p) {
+        if RunLock::held(&lock_path(p)) {
             notes.push(format!(
                 "{}: a `belt eval` is still writing it (its lock is held); the report has what \
                  was written so far",
@@ -977,122 +978,12 @@ fn settings_differ(have: &serde_json::Value, want: &serde_json::Value) -> Option
     (have != want).then(|| crate::resume::differing_fields(&have, &want))
 }
 
-/// `<results>.lock`, held while [`run_eval`] appends: two runs into one file would both run
-/// the missing pairs and write them twice. The hold is an advisory lock on the file
-/// ([`std::fs::File::try_lock`], `flock` on Unix), which the kernel drops when the process
-/// ends however it ends, so a killed run's lock is free to the next run without any guess
-/// about whether its process still runs. The file also names the holder's process id, for
-/// the message a second run gets, and on Unix is removed when the run ends (elsewhere it
-/// stays, unlocked).
-struct ResultsLock {
-    #[cfg_attr(not(unix), allow(dead_code))]
-    path: std::path::PathBuf,
-    /// The locked file; closing it releases the lock.
-    _file: std::fs::File,
-}
-
-/// Whether `file` (open) is the file now at `path`: a run that ends removes its lock file, so
-/// a second run may have opened and locked the removed one.
-#[cfg(unix)]
-fn same_file(file: &std::fs::File, path: &Path) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match (file.metadata(), std::fs::metadata(path)) {
-        (Ok(a), Ok(b)) => (a.dev(), a.ino()) == (b.dev(), b.ino()),
-        _ => false,
-    }
-}
-
-/// Elsewhere the lock file is not removed between runs (see [`ResultsLock`]'s drop), so the
-/// file opened is the file at the path.
-#[cfg(not(unix))]
-fn same_file(_file: &std::fs::File, path: &Path) -> bool {
-    path.is_file()
-}
-
-impl ResultsLock {
-    fn path_of(results: &Path) -> std::path::PathBuf {
-        let mut name = results.as_os_str().to_owned();
-        name.push(".lock");
-        std::path::PathBuf::from(name)
-    }
-
-    /// Whether a running `belt eval` holds the lock of `results`.
-    fn held(results: &Path) -> bool {
-        let Ok(f) = std::fs::File::open(Self::path_of(results)) else {
-            return false;
-        };
-        matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock))
-    }
-
-    fn acquire(results: &Path) -> Result<Self> {
-        let path = Self::path_of(results);
-        let io = |source| EvalError::Io {
-            path: path.clone(),
-            source,
-        };
-        for _ in 0..8 {
-            let mut file = OpenOptions::new()
-                .read(true)
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(&path)
-                .map_err(io)?;
-            match try_lock_briefly(&file) {
-                Ok(()) => {}
-                Err(std::fs::TryLockError::WouldBlock) => {
-                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
-                    let holder = match holder.trim() {
-                        "" => String::new(),
-                        pid => format!(" (process {pid})"),
-                    };
-                    return Err(EvalError::OtherRun {
-                        path: results.to_path_buf(),
-                        reason: format!(
-                            "another `belt eval`{holder} is writing it (it holds the lock on \
-                             {}); wait for it to finish or give another --out",
-                            path.display()
-                        ),
-                    });
-                }
-                Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
-            }
-            if !same_file(&file, &path) {
-                // Locked the file of a run that ended and removed it: open the new one.
-                continue;
-            }
-            file.set_len(0).map_err(io)?;
-            write!(file, "{}", std::process::id()).map_err(io)?;
-            return Ok(Self { path, _file: file });
-        }
-        Err(EvalError::OtherRun {
-            path: results.to_path_buf(),
-            reason: format!("its lock {} keeps being replaced", path.display()),
-        })
-    }
-}
-
-/// [`std::fs::File::try_lock`], tried again for a moment when it would block: `belt report`
-/// takes the lock shared for an instant to see whether a run holds it, which is no run.
-fn try_lock_briefly(file: &std::fs::File) -> std::result::Result<(), std::fs::TryLockError> {
-    for _ in 0..20 {
-        match file.try_lock() {
-            Err(std::fs::TryLockError::WouldBlock) => {
-                std::thread::sleep(std::time::Duration::from_millis(10));
-            }
-            other => return other,
-        }
-    }
-    file.try_lock()
-}
-
-impl Drop for ResultsLock {
-    fn drop(&mut self) {
-        // Removed while still locked (the file closes after this), so a run that opens the
-        // removed file and locks it sees that it is no longer the file at the path.
-        #[cfg(unix)]
-        let _ = std::fs::remove_file(&self.path);
-    }
+/// `<results>.lock`, held ([`RunLock`]) while [`run_eval`] appends: two runs into one file
+/// would both run the missing pairs and write them twice.
+fn lock_path(results: &Path) -> std::path::PathBuf {
+    let mut name = results.as_os_str().to_owned();
+    name.push(".lock");
+    std::path::PathBuf::from(name)
 }
 
 /// What [`run_eval`] did.
@@ -1158,7 +1049,15 @@ pub fn run_eval(
         })?;
     }
     // Held until the run ends: a second run into the same file would append the same pairs.
-    let _lock = ResultsLock::acquire(out)?;
+    let lock = lock_path(out);
+    let _lock = RunLock::acquire(&lock, |holder| EvalError::OtherRun {
+        path: out.to_path_buf(),
+        reason: format!(
+            "another `belt eval`{holder} is writing it (it holds the lock on {}); wait for it \
+             to finish or give another --out",
+            lock.display()
+        ),
+    })?;
     let (mut cut_bytes, mut unchecked) = (0, Unchecked::default());
     let done: BTreeSet<(String, usize, usize)> = if out.exists() {
         let (records, last) = read_for_append(out)?;

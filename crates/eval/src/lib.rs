@@ -13,6 +13,7 @@
 //! - [`oracle`]: the oracle temporal distance from the task detectors (a diagnostic).
 //! - [`report`]: Table 1, Table 2 and the bias figure from evaluation records.
 //! - [`resume`]: resumable data jobs (play, D_π and corrective play).
+//! - `run_lock`: one job at a time on one results file or check folder (a lock file).
 //! - [`rollouts`]: D_π, policy rollouts towards play goals ([`rollouts::collect_rollouts`]).
 //! - [`planning`]: BELT on the playground: node states, tasks, goal samples, the simulator
 //!   propagator, [`planning::plan_chain`] and [`planning::execute`].
@@ -33,6 +34,7 @@ pub mod resume;
 pub mod rollouts;
 
 mod error;
+mod run_lock;
 pub use error::{EvalError, Result, read_input, read_input_bytes};
 
 use belt_learn::{Actor, Policy};

@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::play::record_play;
 use crate::rollouts::{RolloutConfig, collect_rollouts_with};
+use crate::run_lock::RunLock;
 use crate::{EvalError, Result};
 
 /// Steps of the action model's recursive check.
@@ -124,7 +125,15 @@ pub fn fresh_check_data(
         move |source| EvalError::Io { path, source }
     };
     std::fs::create_dir_all(work_dir).map_err(io(work_dir))?;
-    let _lock = lock_work_dir(work_dir)?;
+    let lock = work_dir.join(FRESH_LOCK);
+    let _lock = RunLock::acquire(&lock, |holder| EvalError::OtherRun {
+        path: lock.clone(),
+        reason: format!(
+            "another check{holder} is making or reading the fresh data in {}; wait for it to \
+             end, or check into another folder",
+            work_dir.display()
+        ),
+    })?;
     let record_path = work_dir.join(FRESH_FILE);
     let write_record = |complete: bool| -> Result<()> {
         let record = serde_json::json!({ "complete": complete, "settings": settings });
@@ -234,34 +243,6 @@ pub fn fresh_check_data(
         rollouts,
         reused: false,
     })
-}
-
-/// Locks `work_dir/fresh.lock` for [`fresh_check_data`] (an advisory lock, which the kernel
-/// drops when the process ends however it ends); the file stays, unlocked, afterwards.
-fn lock_work_dir(work_dir: &Path) -> Result<std::fs::File> {
-    let path = work_dir.join(FRESH_LOCK);
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(&path)
-        .map_err(|source| EvalError::Io {
-            path: path.clone(),
-            source,
-        })?;
-    match file.try_lock() {
-        Ok(()) => Ok(file),
-        Err(std::fs::TryLockError::WouldBlock) => Err(EvalError::OtherRun {
-            path,
-            reason: format!(
-                "another check is making or reading the fresh data in {}; wait for it to end, \
-                 or check into another folder",
-                work_dir.display()
-            ),
-        }),
-        Err(std::fs::TryLockError::Error(source)) => Err(EvalError::Io { path, source }),
-    }
 }
 
 /// Squared errors summed, with their count, for an RMSE.

@@ -138,13 +138,17 @@ fn fresh_data_is_made_again_where_it_is_missing_and_never_taken_from_another_job
     assert_eq!(data_bytes(&again), bytes);
     assert_eq!(std::fs::read_to_string(&record_path).unwrap(), record);
 
-    // Another check holding the folder's lock: refused, naming the folder.
-    let lock = std::fs::File::open(work.path().join(FRESH_LOCK)).unwrap();
+    // A check's lock goes with it. Another check holding the folder's lock: refused, naming
+    // its process and the folder.
+    let lock_path = work.path().join(FRESH_LOCK);
+    assert!(!lock_path.exists(), "the lock goes with the check");
+    let lock = std::fs::File::create(&lock_path).unwrap();
+    std::fs::write(&lock_path, "4242").unwrap();
     lock.try_lock().unwrap();
     let err = fresh_check_data(&policy, &fresh, work.path(), |_, _, _| {}).unwrap_err();
     assert!(
         err.to_string()
-            .contains("another check is making or reading"),
+            .contains("another check (process 4242) is making or reading the fresh data in"),
         "{err}"
     );
     drop(lock);
