@@ -14,6 +14,7 @@ use belt_eval::planning::{
 };
 use belt_eval::report::{Report, report};
 use belt_learn::{Policy, Tdc};
+use belt_playground::symbolic::StartSpec;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -289,9 +290,13 @@ pub struct PlanArgs {
     /// The chain, task names separated by commas (see `belt chains --list`).
     #[arg(long)]
     chain: String,
-    /// Seed of the start: which admitting reset state, and its pose.
-    #[arg(long, default_value_t = 0)]
-    start: u64,
+    /// The start: a seed, which draws a reset state admitting the chain and its pose; or
+    /// key=value pairs that fix some of the reset state, drawn among those that match, e.g.
+    /// `drawer=closed,door=left,block=in_drawer,seed=3` (keys drawer=open|closed,
+    /// door=left|right, where left is closed, block=flat|upright[_left|_center|_right] or
+    /// in_drawer|in_shelf, seed=N; a key left out matches every value).
+    #[arg(long, default_value = "0")]
+    start: String,
     /// Propagator: sim (policy in MuJoCo), task (task model) or action (action model).
     #[arg(long, default_value = "sim")]
     model: String,
@@ -427,7 +432,9 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         &[model],
         &args.planner.durations,
     )?;
-    let problem = ChainProblem::new(tasks, args.start)?;
+    let spec: StartSpec = args.start.parse()?;
+    let problem = ChainProblem::from_start(tasks, &spec)
+        .with_context(|| format!("--start {}", args.start))?;
     let settings = PlanSettings {
         model,
         selector,

@@ -396,7 +396,7 @@ fn bad_planning_input_is_a_clear_error() {
     let below = policy.join("new/plan.json");
     let below = below.to_str().unwrap().to_string();
     let (policy, policy_json) = (policy.to_str().unwrap(), policy_json.to_str().unwrap());
-    let cases: [(&[&str], &str); 22] = [
+    let cases: [(&[&str], &str); 24] = [
         (
             &[
                 "plan",
@@ -467,6 +467,15 @@ fn bad_planning_input_is_a_clear_error() {
             "sim, task or action",
         ),
         (&["plan", "--chain", "close_drawer,sweep_object"], "admits"),
+        (
+            &["plan", "--chain", "open_drawer", "--start", "drawer=ajar"],
+            "invalid start \"drawer=ajar\": unknown drawer \"ajar\"",
+        ),
+        (
+            &["plan", "--chain", "open_drawer", "--start", "drawer=open"],
+            "no start of the given description admits the chain open_drawer; the reset states \
+             that do: drawer closed",
+        ),
         (
             &["eval", "--methods", "belt-gpu", "--out", r],
             "belt-sim|belt-task",

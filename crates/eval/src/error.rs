@@ -21,6 +21,16 @@ pub enum EvalError {
         /// Tries made.
         tries: usize,
     },
+    /// A start description that no reset state admitting the chain matches.
+    #[error(
+        "no start of the given description admits the chain {chain}; the reset states that do: {admitting}"
+    )]
+    Start {
+        /// The chain, task names joined by commas.
+        chain: String,
+        /// The reset states that admit it, described.
+        admitting: String,
+    },
     /// A parameter value that is not accepted.
     #[error("invalid {name} {value}; accepted: {accepted}")]
     Parameter {

@@ -26,7 +26,7 @@ use belt_learn::{Actor, PlayData, Policy, RolloutData, Tdc};
 use belt_playground::detect::{ChainDetector, ChainProgress, Thresholds, completion_index};
 use belt_playground::layout::{OBS_DIM, Observation, idx};
 use belt_playground::skills::start_pose_for;
-use belt_playground::symbolic::{self, SymState};
+use belt_playground::symbolic::{self, StartSpec, SymState};
 use belt_playground::task::Task;
 use belt_playground::{Playground, SimState, StartPose};
 use rand::{Rng, SeedableRng};
@@ -514,15 +514,36 @@ pub struct ChainProblem {
 impl ChainProblem {
     /// A problem for `tasks`: a start admitting the chain and its pose, drawn from `seed`.
     pub fn new(tasks: Vec<Task>, seed: u64) -> Result<Self> {
-        let starts = symbolic::admitting_starts(&tasks);
-        if tasks.is_empty() || starts.is_empty() {
+        Self::from_start(tasks, &StartSpec::seeded(seed))
+    }
+
+    /// A problem for `tasks` from a start that admits the chain and matches `spec`, the start
+    /// and its pose drawn from `spec.seed` (with no field fixed, [`ChainProblem::new`]).
+    pub fn from_start(tasks: Vec<Task>, spec: &StartSpec) -> Result<Self> {
+        let admitting = symbolic::admitting_starts(&tasks);
+        if tasks.is_empty() || admitting.is_empty() {
             return Err(EvalError::Parameter {
                 name: "chain",
                 value: Task::join_names(&tasks),
                 accepted: "a non-empty chain that some reset state admits (see `belt chains`)",
             });
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let starts: Vec<SymState> = admitting
+            .iter()
+            .copied()
+            .filter(|s| spec.admits(s))
+            .collect();
+        if starts.is_empty() {
+            return Err(EvalError::Start {
+                chain: Task::join_names(&tasks),
+                admitting: admitting
+                    .iter()
+                    .map(SymState::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            });
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
         let start = starts[rng.random_range(0..starts.len())];
         let pose = start_pose_for(&start, &mut rng);
         Ok(Self { tasks, start, pose })
@@ -1457,6 +1478,43 @@ pub fn run_policy(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_described_start_is_drawn_among_the_matching_admitting_states() {
+        use belt_playground::symbolic::{Block, Door};
+        let chain = vec![Task::OpenDrawer, Task::PushRed];
+        for seed in 0..8 {
+            // No field fixed: the seeded draw of `new`, state and pose alike.
+            assert_eq!(
+                ChainProblem::from_start(chain.clone(), &StartSpec::seeded(seed)).unwrap(),
+                ChainProblem::new(chain.clone(), seed).unwrap()
+            );
+            let spec = StartSpec {
+                door: Some(Door::Right),
+                seed,
+                ..StartSpec::default()
+            };
+            let p = ChainProblem::from_start(chain.clone(), &spec).unwrap();
+            assert_eq!(p.start.door, Door::Right);
+            assert!(symbolic::admitting_starts(&chain).contains(&p.start));
+        }
+        let shelf: StartSpec = "block=in_shelf,door=left".parse().unwrap();
+        let p = ChainProblem::from_start(chain.clone(), &shelf).unwrap();
+        assert_eq!((p.start.block, p.start.door), (Block::InShelf, Door::Left));
+        // A description no admitting state matches names the ones that admit the chain.
+        let open: StartSpec = "drawer=open".parse().unwrap();
+        let err = ChainProblem::from_start(chain, &open)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("admits the chain open_drawer,push_red"),
+            "{err}"
+        );
+        assert!(
+            err.contains("drawer closed, door right (open), block in the drawer"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn tree_shape_counts_root_children_and_depths() {

@@ -383,6 +383,153 @@ pub fn reset_states() -> Vec<SymState> {
     SymState::all()
 }
 
+/// Which reset states a start is drawn from, and the seed of the draw: what `belt plan
+/// --start` reads ([`StartSpec::from_str`](std::str::FromStr)). A field left out matches every
+/// value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StartSpec {
+    /// The drawer, if fixed.
+    pub drawer: Option<Drawer>,
+    /// The door, if fixed.
+    pub door: Option<Door>,
+    /// The block, if fixed.
+    pub block: Option<BlockSpec>,
+    /// Seeds the draw among the matching reset states and the continuous pose.
+    pub seed: u64,
+}
+
+/// The block part of a [`StartSpec`]: one [`Block`] state, or every desk state of one pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BlockSpec {
+    /// Exactly this block state.
+    Exactly(Block),
+    /// On the desk in this pose, in any spot.
+    OnDesk(Pose),
+}
+
+/// The names `block=` takes, with what each matches.
+const BLOCK_NAMES: [(&str, BlockSpec); 10] = {
+    use BlockSpec::{Exactly, OnDesk};
+    const fn desk(pose: Pose, spot: DeskSpot) -> BlockSpec {
+        Exactly(Block::OnDesk { pose, spot })
+    }
+    [
+        ("flat", OnDesk(Pose::Flat)),
+        ("flat_left", desk(Pose::Flat, DeskSpot::Left)),
+        ("flat_center", desk(Pose::Flat, DeskSpot::Center)),
+        ("flat_right", desk(Pose::Flat, DeskSpot::Right)),
+        ("upright", OnDesk(Pose::Upright)),
+        ("upright_left", desk(Pose::Upright, DeskSpot::Left)),
+        ("upright_center", desk(Pose::Upright, DeskSpot::Center)),
+        ("upright_right", desk(Pose::Upright, DeskSpot::Right)),
+        ("in_drawer", Exactly(Block::InDrawer)),
+        ("in_shelf", Exactly(Block::InShelf)),
+    ]
+};
+
+impl StartSpec {
+    /// Every reset state, drawn with `seed`.
+    pub const fn seeded(seed: u64) -> Self {
+        StartSpec {
+            drawer: None,
+            door: None,
+            block: None,
+            seed,
+        }
+    }
+
+    /// Whether `state` matches every field given.
+    pub fn admits(&self, state: &SymState) -> bool {
+        self.drawer.is_none_or(|d| d == state.drawer)
+            && self.door.is_none_or(|d| d == state.door)
+            && self.block.is_none_or(|b| match b {
+                BlockSpec::Exactly(block) => block == state.block,
+                BlockSpec::OnDesk(pose) => {
+                    matches!(state.block, Block::OnDesk { pose: p, .. } if p == pose)
+                }
+            })
+    }
+}
+
+/// A `--start` that is neither a seed nor a start description.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error(
+    "invalid start {spec:?}: {reason}; accepted: a seed (e.g. 2), or key=value pairs joined by \
+     commas, each key at most once: drawer=open|closed, door=left|right (left is closed), \
+     block={}, seed=N (the draw among the matching reset states, and the pose); \
+     e.g. drawer=closed,block=in_drawer,seed=3",
+    block_names()
+)]
+pub struct BadStartSpec {
+    /// What was given.
+    pub spec: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+fn block_names() -> String {
+    BLOCK_NAMES.map(|(name, _)| name).join("|")
+}
+
+impl std::str::FromStr for StartSpec {
+    type Err = BadStartSpec;
+
+    /// A bare number is a seed over every reset state ([`StartSpec::seeded`]); otherwise
+    /// `key=value` pairs, e.g. `drawer=open,door=right,block=flat,seed=4`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = |reason: String| BadStartSpec {
+            spec: s.to_owned(),
+            reason,
+        };
+        let s = s.trim();
+        if let Ok(seed) = s.parse::<u64>() {
+            return Ok(StartSpec::seeded(seed));
+        }
+        let mut spec = StartSpec::default();
+        let mut seen: Vec<&str> = Vec::new();
+        for part in s.split(',').map(str::trim) {
+            let Some((key, value)) = part.split_once('=').map(|(k, v)| (k.trim(), v.trim())) else {
+                return Err(bad(format!("{part:?} is not a seed or a key=value pair")));
+            };
+            if seen.contains(&key) {
+                return Err(bad(format!("{key} is given twice")));
+            }
+            seen.push(key);
+            let unknown = |what: &str| bad(format!("unknown {key} {value:?}; {what}"));
+            match key {
+                "drawer" => {
+                    spec.drawer = Some(match value {
+                        "open" => Drawer::Open,
+                        "closed" => Drawer::Closed,
+                        _ => return Err(unknown("the drawer is open or closed")),
+                    })
+                }
+                "door" => {
+                    spec.door = Some(match value {
+                        "left" => Door::Left,
+                        "right" => Door::Right,
+                        _ => return Err(unknown("the door is left or right")),
+                    })
+                }
+                "block" => {
+                    let found = BLOCK_NAMES.iter().find(|(name, _)| *name == value);
+                    spec.block = Some(found.ok_or_else(|| unknown("see the block names"))?.1);
+                }
+                "seed" => {
+                    spec.seed = value.parse().map_err(|_| {
+                        bad(format!(
+                            "seed {value:?} is not a whole number from 0 to {}",
+                            u64::MAX
+                        ))
+                    })?;
+                }
+                _ => return Err(bad(format!("unknown key {key:?}"))),
+            }
+        }
+        Ok(spec)
+    }
+}
+
 /// One condition of a task's precondition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -1270,5 +1417,60 @@ mod tests {
         let chain = &chains(2)[0];
         let json = serde_json::to_string(chain).unwrap();
         assert_eq!(&serde_json::from_str::<Chain>(&json).unwrap(), chain);
+    }
+
+    #[test]
+    fn start_specs_parse_every_name_and_refuse_what_they_do_not_name() {
+        assert_eq!("7".parse::<StartSpec>().unwrap(), StartSpec::seeded(7));
+        let spec: StartSpec = " drawer=closed, door=left ,block=in_drawer,seed=3"
+            .parse()
+            .unwrap();
+        let want = SymState::new(Drawer::Closed, Door::Left, Block::InDrawer);
+        assert_eq!(spec.seed, 3);
+        let matched: Vec<SymState> = SymState::all()
+            .into_iter()
+            .filter(|s| spec.admits(s))
+            .collect();
+        assert_eq!(matched, [want]);
+        // Each block name matches what it says: one state, or a pose's three desk spots.
+        for (name, block) in BLOCK_NAMES {
+            let spec: StartSpec = format!("block={name}").parse().unwrap();
+            assert_eq!(spec.block, Some(block));
+            let blocks: HashSet<Block> = SymState::all()
+                .into_iter()
+                .filter(|s| spec.admits(s))
+                .map(|s| s.block)
+                .collect();
+            let want = if matches!(block, BlockSpec::OnDesk(_)) {
+                3
+            } else {
+                1
+            };
+            assert_eq!(blocks.len(), want, "{name}");
+        }
+        let flat: StartSpec = "block=flat".parse().unwrap();
+        assert!(flat.admits(&SymState::new(Drawer::Open, Door::Right, FLAT_RIGHT)));
+        assert!(!flat.admits(&SymState::new(Drawer::Open, Door::Right, UPRIGHT_RIGHT)));
+        assert_eq!(
+            SymState::all()
+                .iter()
+                .filter(|s| StartSpec::default().admits(s))
+                .count(),
+            32
+        );
+        for (bad, why) in [
+            ("", "\"\" is not a seed or a key=value pair"),
+            ("-1", "\"-1\" is not a seed"),
+            ("drawer=ajar", "unknown drawer \"ajar\""),
+            ("door=up", "unknown door \"up\""),
+            ("block=on_top", "unknown block \"on_top\""),
+            ("seed=x", "seed \"x\" is not a whole number"),
+            ("door=left,door=right", "door is given twice"),
+            ("colour=red", "unknown key \"colour\""),
+        ] {
+            let err = bad.parse::<StartSpec>().unwrap_err().to_string();
+            assert!(err.contains(why), "{bad}: {err}");
+            assert!(err.contains("block=flat|flat_left|"), "{bad}: {err}");
+        }
     }
 }
