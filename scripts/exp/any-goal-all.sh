@@ -13,20 +13,7 @@ if [ -z "${BELT:-}" ]; then
   BELT=./target/release/belt
   cargo build --release -p belt
 fi
+# shellcheck source=scripts/exp/common.sh
+. scripts/exp/common.sh
 # FRACTION=f: another any-goal fraction (0.5 by default), into out/exp/ag-f.
-fraction=${FRACTION:-0.5}
-o=out/exp/ag${FRACTION:+-$FRACTION}
-[ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play
-[ -f $o/rollouts/rollouts.json ] ||
-  "$BELT" rollouts --policy models/policy-gcbc --play out/play --count 20000 --any-goal-fraction "$fraction" --seed 0 --out $o/rollouts
-"$BELT" train task-model --config models/train-task-model.toml --data $o/rollouts --out $o/tm --seed 0
-"$BELT" goals --data $o/rollouts --count 2500 --seed 0 --out $o/goals.json
-# The task model and the goal bank from it, the shipped TDC:
-"$BELT" eval --methods belt-task,belt-task:uniform --chains 100 --seed 1 \
-  --task-model $o/tm/task-model --goals $o/goals.json --out $o/tm-goals.jsonl
-# All three:
-"$BELT" train tdc --data out/play,$o/rollouts --out $o/tdc --seed 0
-"$BELT" eval --methods belt-task,belt-task:uniform --chains 100 --seed 1 \
-  --task-model $o/tm/task-model --goals $o/goals.json --tdc $o/tdc/tdc --out $o/all.jsonl
-"$BELT" report $o/tm-goals.jsonl --out $o/report-tm-goals
-"$BELT" report $o/all.jsonl --out $o/report-all
+dpi_variant "out/exp/ag${FRACTION:+-$FRACTION}" --any-goal-fraction "${FRACTION:-0.5}"

@@ -29,3 +29,29 @@ planning_models() {
   "$BELT" train task-model --config models/train-task-model.toml --data "$o/rollouts" --out "$o/train-task-model" --seed 0
   "$BELT" goals --data "$o/rollouts" --count 2500 --seed 0 --out "$o/goals.json"
 }
+
+# dpi_variant DIR ROLLOUTS-FLAGS...: a D_pi of the shipped GCBC collected with the extra
+# `belt rollouts` flags into DIR/rollouts, and from it all three of BELT-task's learned parts:
+# the task model (DIR/tm), the goal bank (DIR/goals.json, with goal_fit's measure of it in
+# DIR/goal_fit.md) and the TDC (DIR/tdc). BELT-task on the 100 Chain-4 chains of seed 1 runs
+# twice: with the new task model and bank and the shipped TDC (DIR/tm-goals.jsonl), then with
+# all three (DIR/all.jsonl); each has its report. About 10 min on 2 cores after `belt play`.
+dpi_variant() {
+  local o=$1
+  shift
+  [ -f out/play/play.json ] || "$BELT" play --minutes 900 --seed 0 --out out/play
+  [ -f "$o/rollouts/rollouts.json" ] ||
+    "$BELT" rollouts --policy models/policy-gcbc --play out/play --count 20000 "$@" --seed 0 --out "$o/rollouts"
+  "$BELT" train task-model --config models/train-task-model.toml --data "$o/rollouts" --out "$o/tm" --seed 0
+  "$BELT" goals --data "$o/rollouts" --count 2500 --seed 0 --out "$o/goals.json"
+  cargo run --release -p belt-eval --example goal_fit -- --chains 100 --seed 1 --goals "$o/goals.json" > "$o/goal_fit.md"
+  # The task model and the goal bank from it, the shipped TDC:
+  "$BELT" eval --methods belt-task,belt-task:uniform --chains 100 --seed 1 \
+    --task-model "$o/tm/task-model" --goals "$o/goals.json" --out "$o/tm-goals.jsonl"
+  # All three:
+  "$BELT" train tdc --data "out/play,$o/rollouts" --out "$o/tdc" --seed 0
+  "$BELT" eval --methods belt-task,belt-task:uniform --chains 100 --seed 1 \
+    --task-model "$o/tm/task-model" --goals "$o/goals.json" --tdc "$o/tdc/tdc" --out "$o/all.jsonl"
+  "$BELT" report "$o/tm-goals.jsonl" --out "$o/report-tm-goals"
+  "$BELT" report "$o/all.jsonl" --out "$o/report-all"
+}

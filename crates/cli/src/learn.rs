@@ -629,6 +629,11 @@ pub struct RolloutsArgs {
     /// one --goal-min..--goal-max steps ahead of the start, in [0, 1].
     #[arg(long, default_value_t = RolloutConfig::default().any_goal_fraction)]
     any_goal_fraction: f64,
+    /// Fraction of rollouts that start from a fresh reset (a reset state and its pose, as a
+    /// chain's start is drawn) instead of a play state, in [0, 1] (not in the paper, which
+    /// does not say where D_π's rollouts start: docs/results.md)
+    #[arg(long, default_value_t = 0.0)]
+    reset_start_fraction: f64,
     /// Rollout lengths T in control steps, comma-separated, drawn uniformly (the edge
     /// durations BELT will plan with; the paper's 32, 64, 96).
     #[arg(long, default_value = "32,64,96", value_delimiter = ',')]
@@ -673,6 +678,7 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
     let cfg = RolloutConfig {
         seed: args.seed,
         any_goal_fraction: args.any_goal_fraction,
+        reset_start_fraction: args.reset_start_fraction,
         horizons: args.durations.clone(),
         dt_min: args.goal_min,
         dt_max: args.goal_max,

@@ -18,6 +18,8 @@
 //! play observation. When a pose is out of range or the reset is unstable, another play row is
 //! drawn; after [`RolloutConfig::start_tries`] failures the rollout starts from a fresh
 //! symbolic reset (`symbolic::reset_states` + `skills::start_pose_for`) with the same goal.
+//! With probability [`RolloutConfig::reset_start_fraction`] (default 0; not in the paper) a
+//! rollout starts from such a reset outright, as a chain's start is drawn.
 //! A rollout that turns the simulation unstable is redrawn.
 //!
 //! Rollout `k` uses `ChaCha8(seed)` stream `k + 1` and a full reset, so the output does not
@@ -54,12 +56,22 @@ pub struct RolloutConfig {
     /// default), but it finds a sixth as many Chain-4 plans, and none of those replays
     /// (docs/results.md).
     pub any_goal_fraction: f64,
+    /// Fraction of rollouts that start from a fresh symbolic reset (a reset state and a pose
+    /// drawn for it, as a chain's start is) instead of a re-simulated play row; their goal is
+    /// drawn as the others' are. Default 0 (not in the settings then, so records made before
+    /// the option read the same).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reset_start_fraction: f64,
     /// Seed; rollout `k` uses stream `k + 1`.
     pub seed: u64,
     /// Play rows tried for a re-simulated start before falling back to a fresh reset.
     pub start_tries: usize,
     /// Rollouts simulated in memory before they are written (bounds memory).
     pub batch: usize,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for RolloutConfig {
@@ -69,6 +81,7 @@ impl Default for RolloutConfig {
             dt_min: 32,
             dt_max: 96,
             any_goal_fraction: 0.0,
+            reset_start_fraction: 0.0,
             seed: 0,
             start_tries: 8,
             batch: 2048,
@@ -83,7 +96,8 @@ pub struct RolloutReport {
     pub rollouts: usize,
     /// Rows written (Σ (T + 1)).
     pub rows: u64,
-    /// Rollouts that started from a fresh reset because no play row could be re-simulated.
+    /// Rollouts that started from a fresh reset: drawn to ([`RolloutConfig::reset_start_fraction`]),
+    /// or because no play row could be re-simulated.
     pub fresh_starts: usize,
     /// Rollouts redrawn because the simulation became unstable.
     pub unstable_redraws: usize,
@@ -225,6 +239,9 @@ fn one_rollout(
         let mut fresh = false;
         let mut start_obs = None;
         let mut chosen = None;
+        // No draw at 0, as for the goal below.
+        let from_reset =
+            cfg.reset_start_fraction > 0.0 && rng.random_bool(cfg.reset_start_fraction);
         for _ in 0..cfg.start_tries.max(1) {
             let u = rng.random_range(0..total);
             let e = cum.partition_point(|&c| c <= u);
@@ -236,6 +253,9 @@ fn one_rollout(
                 .map_or(r + 1, |ep| ep.end);
             let dt = rng.random_range(cfg.dt_min..=cfg.dt_max).min(end - 1 - r);
             chosen = Some((r, r + dt));
+            if from_reset {
+                break;
+            }
             if let Some(pose) = pose_from_observation(play.state(r)) {
                 match env.reset_to_pose(&pose) {
                     Ok(o) => {
@@ -372,12 +392,13 @@ pub fn collect_rollouts_with(
             "1 <= goal-min <= goal-max",
         );
     }
-    if !(0.0..=1.0).contains(&cfg.any_goal_fraction) {
-        return bad(
-            "any_goal_fraction",
-            cfg.any_goal_fraction.to_string(),
-            "a fraction in [0, 1]",
-        );
+    for (name, f) in [
+        ("any_goal_fraction", cfg.any_goal_fraction),
+        ("reset_start_fraction", cfg.reset_start_fraction),
+    ] {
+        if !(0.0..=1.0).contains(&f) {
+            return bad(name, f.to_string(), "a fraction in [0, 1]");
+        }
     }
     let play = PlayData::load(play_dir)?;
     let layout = &play.sidecar.meta.layout;
@@ -425,7 +446,15 @@ pub fn collect_rollouts_with(
         source_data_hash: play.sidecar.data_hash.clone(),
         policy_weights_hash: policy.config().weights_hash.clone(),
         seed: cfg.seed,
-        start_mode: "re-simulated from the play observation via reset_to_pose; fresh symbolic reset as fallback".into(),
+        start_mode: if cfg.reset_start_fraction > 0.0 {
+            format!(
+                "a fraction {} from a fresh symbolic reset; the rest re-simulated from the play \
+                 observation via reset_to_pose, fresh symbolic reset as fallback",
+                cfg.reset_start_fraction
+            )
+        } else {
+            "re-simulated from the play observation via reset_to_pose; fresh symbolic reset as fallback".into()
+        },
         any_goal_fraction: Some(cfg.any_goal_fraction),
         horizons: Some(cfg.horizons.clone()),
         goal_ahead: Some([cfg.dt_min, cfg.dt_max]),

@@ -242,6 +242,46 @@ fn rollouts_are_deterministic_and_readable() {
     .unwrap_err();
     assert!(e.to_string().contains("any_goal_fraction"), "{e}");
 
+    // Starts from fresh resets: every rollout, recorded as such; the default settings do not
+    // name the option, so records made before it read the same.
+    let resets = dir.path().join("resets");
+    let report = collect_rollouts_with(
+        &policy,
+        &play_dir,
+        3,
+        &RolloutConfig {
+            reset_start_fraction: 1.0,
+            ..RolloutConfig::default()
+        },
+        &resets,
+        |_, _| ControlFlow::Continue(()),
+    )
+    .unwrap();
+    assert_eq!(report.fresh_starts, 3);
+    let data = RolloutData::load(&resets).unwrap();
+    assert!(
+        data.sidecar
+            .start_mode
+            .starts_with("a fraction 1 from a fresh symbolic reset"),
+        "{}",
+        data.sidecar.start_mode
+    );
+    let settings = serde_json::to_string(&RolloutConfig::default()).unwrap();
+    assert!(!settings.contains("reset_start_fraction"), "{settings}");
+    let e = collect_rollouts_with(
+        &policy,
+        &play_dir,
+        1,
+        &RolloutConfig {
+            reset_start_fraction: -0.5,
+            ..RolloutConfig::default()
+        },
+        &dir.path().join("bad-resets"),
+        |_, _| ControlFlow::Continue(()),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("reset_start_fraction"), "{e}");
+
     // The default entry point and the TDC accept the rollout folder as play data.
     let c = dir.path().join("c");
     collect_rollouts(&policy, &play_dir, 2, 1, &c, |_, _| {
