@@ -4,9 +4,9 @@
 # shipped GCBC. docs/results.md tried it for the task model alone (fifth session of
 # 2026-12-15); the pad world (belt_learn::pads, docs/extending.md) makes task-model plans
 # replay with it. Everything goes to out/exp/ag; the shipped models are not touched. ~10 min on
-# 2 cores after `belt play` (about 4 min, skipped when out/play is recorded). A rerun skips
-# the recorded data and retrains the models (a resumed training finds its run done), and
-# `belt eval` skips the recorded pairs (docs/results.md, 2026-12-24; FRACTION=0.25 ran too).
+# 2 cores after `belt play` (about 4 min, skipped when out/play is recorded); the steps and
+# what a rerun skips are scripts/exp/common.sh's dpi_variant, which since 2026-12-25 also
+# writes goal_fit's measure of the bank (docs/results.md, 2026-12-24; FRACTION=0.25 ran too).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 if [ -z "${BELT:-}" ]; then

@@ -36,6 +36,8 @@ planning_models() {
 # DIR/goal_fit.md) and the TDC (DIR/tdc). BELT-task on the 100 Chain-4 chains of seed 1 runs
 # twice: with the new task model and bank and the shipped TDC (DIR/tm-goals.jsonl), then with
 # all three (DIR/all.jsonl); each has its report. About 10 min on 2 cores after `belt play`.
+# A rerun skips the recorded data and goal_fit's measure, retrains the models (a resumed
+# training finds its run done) and skips the recorded pairs.
 dpi_variant() {
   local o=$1
   shift
@@ -44,7 +46,9 @@ dpi_variant() {
     "$BELT" rollouts --policy models/policy-gcbc --play out/play --count 20000 "$@" --seed 0 --out "$o/rollouts"
   "$BELT" train task-model --config models/train-task-model.toml --data "$o/rollouts" --out "$o/tm" --seed 0
   "$BELT" goals --data "$o/rollouts" --count 2500 --seed 0 --out "$o/goals.json"
-  cargo run --release -p belt-eval --example goal_fit -- --chains 100 --seed 1 --goals "$o/goals.json" > "$o/goal_fit.md"
+  # goal_fit is an example, so cargo builds it (once) even where BELT is given.
+  [ -s "$o/goal_fit.md" ] ||
+    cargo run --release -p belt-eval --example goal_fit -- --chains 100 --seed 1 --goals "$o/goals.json" > "$o/goal_fit.md"
   # The task model and the goal bank from it, the shipped TDC:
   "$BELT" eval --methods belt-task,belt-task:uniform --chains 100 --seed 1 \
     --task-model "$o/tm/task-model" --goals "$o/goals.json" --out "$o/tm-goals.jsonl"

@@ -293,10 +293,11 @@ pub struct PlanArgs {
     /// The start: a seed, which draws a reset state admitting the chain and its pose; or
     /// key=value pairs that fix some of the reset state, drawn among those that match, e.g.
     /// `drawer=closed,door=left,block=in_drawer,seed=3` (keys drawer=open|closed,
-    /// door=left|right, where left is closed, block=flat|upright[_left|_center|_right] or
-    /// in_drawer|in_shelf, seed=N; a key left out matches every value).
+    /// door=left|right, where left is closed, block=in_drawer|in_shelf or a desk pose
+    /// flat|upright with a spot _left|_center|_right, or without one for any of the three,
+    /// seed=N; a key left out matches every value).
     #[arg(long, default_value = "0")]
-    start: String,
+    start: StartSpec,
     /// Propagator: sim (policy in MuJoCo), task (task model) or action (action model).
     #[arg(long, default_value = "sim")]
     model: String,
@@ -432,9 +433,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         &[model],
         &args.planner.durations,
     )?;
-    let spec: StartSpec = args.start.parse()?;
-    let problem = ChainProblem::from_start(tasks, &spec)
-        .with_context(|| format!("--start {}", args.start))?;
+    let problem = ChainProblem::from_start(tasks, &args.start)?;
     let settings = PlanSettings {
         model,
         selector,

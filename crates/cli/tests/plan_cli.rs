@@ -396,7 +396,7 @@ fn bad_planning_input_is_a_clear_error() {
     let below = policy.join("new/plan.json");
     let below = below.to_str().unwrap().to_string();
     let (policy, policy_json) = (policy.to_str().unwrap(), policy_json.to_str().unwrap());
-    let cases: [(&[&str], &str); 24] = [
+    let cases: [(&[&str], &str); 23] = [
         (
             &[
                 "plan",
@@ -468,13 +468,9 @@ fn bad_planning_input_is_a_clear_error() {
         ),
         (&["plan", "--chain", "close_drawer,sweep_object"], "admits"),
         (
-            &["plan", "--chain", "open_drawer", "--start", "drawer=ajar"],
-            "invalid start \"drawer=ajar\": unknown drawer \"ajar\"",
-        ),
-        (
             &["plan", "--chain", "open_drawer", "--start", "drawer=open"],
-            "no start of the given description admits the chain open_drawer; the reset states \
-             that do: drawer closed",
+            "no start matching drawer=open,seed=0 admits the chain open_drawer; the reset \
+             states that do: drawer closed",
         ),
         (
             &["eval", "--methods", "belt-gpu", "--out", r],
@@ -566,6 +562,14 @@ fn bad_planning_input_is_a_clear_error() {
         let err = stderr(&out);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+    // A start that does not parse is refused with the flag's usage (clap's exit code 2).
+    let out = belt(&["plan", "--chain", "open_drawer", "--start", "drawer=ajar"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = stderr(&out);
+    assert!(
+        err.contains("--start <START>': invalid start \"drawer=ajar\": unknown drawer \"ajar\""),
+        "{err}"
+    );
     assert_eq!(
         std::fs::read(goals).unwrap(),
         std::fs::read(common::root().join("models/goals.json")).unwrap()

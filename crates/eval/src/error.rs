@@ -23,9 +23,11 @@ pub enum EvalError {
     },
     /// A start description that no reset state admitting the chain matches.
     #[error(
-        "no start of the given description admits the chain {chain}; the reset states that do: {admitting}"
+        "no start matching {start} admits the chain {chain}; the reset states that do: {admitting}"
     )]
     Start {
+        /// The description given ([`belt_playground::symbolic::StartSpec`]'s text).
+        start: String,
         /// The chain, task names joined by commas.
         chain: String,
         /// The reset states that admit it, described.
@@ -114,11 +116,12 @@ pub enum EvalError {
         /// What is in it (names, comma-separated).
         found: String,
     },
-    /// A results file holds records of another run (policy, chain length or settings), or a
-    /// folder of fresh check data was made with other settings.
+    /// A results file holds records of another run (policy, chain length or settings), a
+    /// folder of fresh check data was made with other settings, or another job holds the
+    /// output's lock.
     #[error("{path}: {reason}")]
     OtherRun {
-        /// The results file.
+        /// The results file, the fresh-data folder's record or a lock file.
         path: std::path::PathBuf,
         /// What differs, and what to do.
         reason: String,

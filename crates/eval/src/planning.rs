@@ -535,6 +535,7 @@ impl ChainProblem {
             .collect();
         if starts.is_empty() {
             return Err(EvalError::Start {
+                start: spec.to_string(),
                 chain: Task::join_names(&tasks),
                 admitting: admitting
                     .iter()
@@ -1483,12 +1484,32 @@ mod tests {
     fn a_described_start_is_drawn_among_the_matching_admitting_states() {
         use belt_playground::symbolic::{Block, Door};
         let chain = vec![Task::OpenDrawer, Task::PushRed];
+        // A bare seed draws the starts that seeds drew before descriptions existed (these are
+        // `belt plan --start S` at 9874c73 for S = 0..8).
+        let drawn: Vec<String> = (0..8)
+            .map(|seed| {
+                ChainProblem::new(chain.clone(), seed)
+                    .unwrap()
+                    .start
+                    .to_string()
+            })
+            .collect();
+        let closed = "drawer closed, door left (closed), block";
+        let open = "drawer closed, door right (open), block";
+        assert_eq!(
+            drawn,
+            [
+                format!("{open} lying flat on the desk (right)"),
+                format!("{open} lying flat on the desk (left)"),
+                format!("{closed} standing upright on the desk (left)"),
+                format!("{closed} lying flat on the desk (centre)"),
+                format!("{open} in the shelf"),
+                format!("{closed} standing upright on the desk (left)"),
+                format!("{closed} standing upright on the desk (centre)"),
+                format!("{closed} lying flat on the desk (right)"),
+            ]
+        );
         for seed in 0..8 {
-            // No field fixed: the seeded draw of `new`, state and pose alike.
-            assert_eq!(
-                ChainProblem::from_start(chain.clone(), &StartSpec::seeded(seed)).unwrap(),
-                ChainProblem::new(chain.clone(), seed).unwrap()
-            );
             let spec = StartSpec {
                 door: Some(Door::Right),
                 seed,

@@ -458,6 +458,7 @@ pub fn collect_rollouts_with(
         any_goal_fraction: Some(cfg.any_goal_fraction),
         horizons: Some(cfg.horizons.clone()),
         goal_ahead: Some([cfg.dt_min, cfg.dt_max]),
+        reset_start_fraction: (cfg.reset_start_fraction > 0.0).then_some(cfg.reset_start_fraction),
         data_hash: String::new(),
     };
     let job = serde_json::json!({

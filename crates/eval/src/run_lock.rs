@@ -87,7 +87,9 @@ impl RunLock {
         }
         Err(EvalError::OtherRun {
             path: path.to_path_buf(),
-            reason: "the lock file keeps being replaced by other jobs'".into(),
+            reason: "this lock file was replaced by another job's each time it was taken (8 \
+                     tries); run again, or write to another output"
+                .into(),
         })
     }
 }

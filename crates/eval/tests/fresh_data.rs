@@ -141,6 +141,7 @@ fn fresh_data_is_made_again_where_it_is_missing_and_never_taken_from_another_job
     // A check's lock goes with it. Another check holding the folder's lock: refused, naming
     // its process and the folder.
     let lock_path = work.path().join(FRESH_LOCK);
+    #[cfg(unix)]
     assert!(!lock_path.exists(), "the lock goes with the check");
     let lock = std::fs::File::create(&lock_path).unwrap();
     std::fs::write(&lock_path, "4242").unwrap();

@@ -266,6 +266,12 @@ fn rollouts_are_deterministic_and_readable() {
         "{}",
         data.sidecar.start_mode
     );
+    assert_eq!(data.sidecar.reset_start_fraction, Some(1.0));
+    let default_sidecar = std::fs::read_to_string(dir.path().join("long/rollouts.json")).unwrap();
+    assert!(
+        !default_sidecar.contains("reset_start"),
+        "{default_sidecar}"
+    );
     let settings = serde_json::to_string(&RolloutConfig::default()).unwrap();
     assert!(!settings.contains("reset_start_fraction"), "{settings}");
     let e = collect_rollouts_with(

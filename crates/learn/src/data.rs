@@ -753,6 +753,10 @@ pub struct RolloutSidecar {
     /// before this was recorded, when they were 32-96).
     #[serde(default)]
     pub goal_ahead: Option<[usize; 2]>,
+    /// Fraction of rollouts drawn to start from a fresh reset rather than a play state
+    /// (`None`: none were; not written then, so such a file reads as before the option).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reset_start_fraction: Option<f64>,
     /// FNV-1a hash of `rollouts.parquet`.
     pub data_hash: String,
 }

@@ -227,6 +227,7 @@ pub fn collect_rollouts(
         any_goal_fraction: Some(settings.any_goal_fraction),
         horizons: Some(vec![32, 64, 96]),
         goal_ahead: Some([32, 96]),
+        reset_start_fraction: None,
         data_hash: String::new(),
     };
     let mut w = RolloutWriter::create(dir, play.sidecar.meta.clone(), info)?;

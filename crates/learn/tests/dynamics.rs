@@ -62,6 +62,7 @@ fn toy_rollouts_with(dir: &Path, n: usize, seed: u64, p_stuck: f64) {
         any_goal_fraction: None,
         horizons: None,
         goal_ahead: None,
+        reset_start_fraction: None,
         data_hash: String::new(),
     };
     let mut w = RolloutWriter::create(dir, synthetic::meta(seed), info).unwrap();

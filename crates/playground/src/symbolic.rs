@@ -451,13 +451,51 @@ impl StartSpec {
     }
 }
 
+impl fmt::Display for StartSpec {
+    /// The form [`StartSpec::from_str`](std::str::FromStr) reads: the bare seed when no field
+    /// is fixed, else e.g. `drawer=closed,block=in_drawer,seed=3`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut parts = Vec::new();
+        if let Some(d) = self.drawer {
+            parts.push(format!(
+                "drawer={}",
+                match d {
+                    Drawer::Open => "open",
+                    Drawer::Closed => "closed",
+                }
+            ));
+        }
+        if let Some(d) = self.door {
+            parts.push(format!(
+                "door={}",
+                match d {
+                    Door::Left => "left",
+                    Door::Right => "right",
+                }
+            ));
+        }
+        if let Some(b) = self.block {
+            let name = BLOCK_NAMES
+                .iter()
+                .find(|(_, x)| *x == b)
+                .map_or("?", |(n, _)| n);
+            parts.push(format!("block={name}"));
+        }
+        if parts.is_empty() {
+            return write!(f, "{}", self.seed);
+        }
+        parts.push(format!("seed={}", self.seed));
+        f.write_str(&parts.join(","))
+    }
+}
+
 /// A `--start` that is neither a seed nor a start description.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 #[error(
     "invalid start {spec:?}: {reason}; accepted: a seed (e.g. 2), or key=value pairs joined by \
      commas, each key at most once: drawer=open|closed, door=left|right (left is closed), \
-     block={}, seed=N (the draw among the matching reset states, and the pose); \
-     e.g. drawer=closed,block=in_drawer,seed=3",
+     block={} (flat or upright alone: any of its three desk spots), seed=N (the draw among \
+     the matching reset states, and the pose); e.g. drawer=closed,block=in_drawer,seed=3",
     block_names()
 )]
 pub struct BadStartSpec {
@@ -485,9 +523,19 @@ impl std::str::FromStr for StartSpec {
         if let Ok(seed) = s.parse::<u64>() {
             return Ok(StartSpec::seeded(seed));
         }
+        if !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) {
+            return Err(bad(format!("seed {s} is above {}", u64::MAX)));
+        }
         let mut spec = StartSpec::default();
         let mut seen: Vec<&str> = Vec::new();
         for part in s.split(',').map(str::trim) {
+            if part.is_empty() {
+                return Err(bad(if s.is_empty() {
+                    "it is empty".into()
+                } else {
+                    "it has an empty part (a comma too many?)".into()
+                }));
+            }
             let Some((key, value)) = part.split_once('=').map(|(k, v)| (k.trim(), v.trim())) else {
                 return Err(bad(format!("{part:?} is not a seed or a key=value pair")));
             };
@@ -1448,6 +1496,16 @@ mod tests {
             };
             assert_eq!(blocks.len(), want, "{name}");
         }
+        // Display writes what parsing reads.
+        for text in [
+            "5",
+            "drawer=open,seed=0",
+            "door=right,block=upright_left,seed=9",
+            "block=flat,seed=2",
+        ] {
+            let spec: StartSpec = text.parse().unwrap();
+            assert_eq!(spec.to_string(), text);
+        }
         let flat: StartSpec = "block=flat".parse().unwrap();
         assert!(flat.admits(&SymState::new(Drawer::Open, Door::Right, FLAT_RIGHT)));
         assert!(!flat.admits(&SymState::new(Drawer::Open, Door::Right, UPRIGHT_RIGHT)));
@@ -1459,7 +1517,10 @@ mod tests {
             32
         );
         for (bad, why) in [
-            ("", "\"\" is not a seed or a key=value pair"),
+            ("", "it is empty"),
+            ("drawer=open,", "an empty part (a comma too many?)"),
+            ("99999999999999999999", "seed 99999999999999999999 is above"),
+            ("open", "\"open\" is not a seed or a key=value pair"),
             ("-1", "\"-1\" is not a seed"),
             ("drawer=ajar", "unknown drawer \"ajar\""),
             ("door=up", "unknown door \"up\""),
