@@ -12,7 +12,7 @@ use belt_learn::{
     train_action_model, train_task_model,
 };
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use crate::learn::TrainCommon;
 
@@ -133,9 +133,10 @@ impl FreshArgs {
             work.display()
         );
         let bar = ProgressBar::new(0);
-        let style = |t| ProgressStyle::with_template(t).map(|s| s.progress_chars("=> "));
-        let play_style = style("fresh play [{bar:40}] {pos}/{len} steps ({elapsed}<{eta})")?;
-        let rollouts_style = style("fresh rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?;
+        let play_style =
+            crate::bar_style("fresh play [{bar:40}] {pos}/{len} steps ({elapsed}<{eta})")?;
+        let rollouts_style =
+            crate::bar_style("fresh rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?;
         let mut shown = None;
         let made = fresh_check_data(&policy, &fresh, &work, |stage, done, total| {
             if shown != Some(stage) {

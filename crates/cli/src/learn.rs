@@ -13,7 +13,7 @@ use belt_learn::{
 use belt_playground::play::PlayConfig;
 use belt_playground::task::Task;
 use clap::{Args, Subcommand, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -56,10 +56,9 @@ pub fn play(args: &PlayArgs) -> Result<()> {
     crate::check_output_folder("--out", &args.out)?;
     let total = (args.minutes.max(0.0) * 60.0 * 30.0).round() as u64;
     let bar = ProgressBar::new(total);
-    bar.set_style(
-        ProgressStyle::with_template("play [{bar:40}] {pos}/{len} steps ({elapsed}<{eta})")?
-            .progress_chars("=> "),
-    );
+    bar.set_style(crate::bar_style(
+        "play [{bar:40}] {pos}/{len} steps ({elapsed}<{eta})",
+    )?);
     let t = std::time::Instant::now();
     let defaults = PlayConfig::default();
     let config = PlayConfig {
@@ -671,10 +670,9 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
     let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
     let bar = ProgressBar::new(args.count as u64);
-    bar.set_style(
-        ProgressStyle::with_template("rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?
-            .progress_chars("=> "),
-    );
+    bar.set_style(crate::bar_style(
+        "rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})",
+    )?);
     let cfg = RolloutConfig {
         seed: args.seed,
         any_goal_fraction: args.any_goal_fraction,
@@ -740,10 +738,9 @@ pub fn corrections(args: &CorrectionsArgs) -> Result<()> {
     let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
     let bar = ProgressBar::new(args.episodes as u64);
-    bar.set_style(
-        ProgressStyle::with_template("corrections [{bar:40}] {pos}/{len} ({elapsed}<{eta})")?
-            .progress_chars("=> "),
-    );
+    bar.set_style(crate::bar_style(
+        "corrections [{bar:40}] {pos}/{len} ({elapsed}<{eta})",
+    )?);
     let max = belt_core::MAX_DURATION as usize;
     if args.max_policy_steps > max {
         bail!(

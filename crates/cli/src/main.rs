@@ -180,6 +180,11 @@ pub(crate) fn check_output_file(
 /// [`check_output_file`] for the folder `dir` given as `flag`: no file stands in its place
 /// or in one of its parents' places, and it, or the nearest of its parents that exists,
 /// takes new entries.
+/// The progress-bar style of the CLI's long jobs, from an indicatif `template`.
+pub(crate) fn bar_style(template: &str) -> Result<indicatif::ProgressStyle> {
+    Ok(indicatif::ProgressStyle::with_template(template)?.progress_chars("=> "))
+}
+
 pub(crate) fn check_output_folder(flag: &str, dir: &std::path::Path) -> Result<()> {
     if dir.is_file() {
         anyhow::bail!(

@@ -16,7 +16,7 @@ use belt_eval::report::{Report, report};
 use belt_learn::{Policy, Tdc};
 use belt_playground::symbolic::StartSpec;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 /// BELT's default policy, the shipped GCBC.
 const DEFAULT_POLICY: &str = "models/policy-gcbc";
@@ -939,10 +939,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             .filter(|(p, _)| p % shard.1 == shard.0)
             .count();
     let bar = ProgressBar::new(total as u64);
-    bar.set_style(
-        ProgressStyle::with_template("eval [{bar:40}] {pos}/{len} ({elapsed}<{eta}) {msg}")?
-            .progress_chars("=> "),
-    );
+    bar.set_style(crate::bar_style(
+        "eval [{bar:40}] {pos}/{len} ({elapsed}<{eta}) {msg}",
+    )?);
     let summary = run_eval(&methods, &chains, shard, &models, &cfg, &args.out, &|r| {
         bar.inc(1);
         bar.set_message(format!("{} {}", r.method, r.chain));

@@ -427,6 +427,21 @@ const BLOCK_NAMES: [(&str, BlockSpec); 10] = {
     ]
 };
 
+/// The names `drawer=` takes.
+const DRAWER_NAMES: [(&str, Drawer); 2] = [("open", Drawer::Open), ("closed", Drawer::Closed)];
+/// The names `door=` takes.
+const DOOR_NAMES: [(&str, Door); 2] = [("left", Door::Left), ("right", Door::Right)];
+
+/// The value `name` names in `table`.
+fn by_name<T: Copy>(table: &[(&str, T)], name: &str) -> Option<T> {
+    table.iter().find(|(n, _)| *n == name).map(|&(_, x)| x)
+}
+
+/// The name of `x` in `table`.
+fn name_of<T: PartialEq>(table: &[(&'static str, T)], x: &T) -> &'static str {
+    table.iter().find(|(_, y)| y == x).map_or("?", |(n, _)| n)
+}
+
 impl StartSpec {
     /// Every reset state, drawn with `seed`.
     pub const fn seeded(seed: u64) -> Self {
@@ -457,29 +472,13 @@ impl fmt::Display for StartSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let mut parts = Vec::new();
         if let Some(d) = self.drawer {
-            parts.push(format!(
-                "drawer={}",
-                match d {
-                    Drawer::Open => "open",
-                    Drawer::Closed => "closed",
-                }
-            ));
+            parts.push(format!("drawer={}", name_of(&DRAWER_NAMES, &d)));
         }
         if let Some(d) = self.door {
-            parts.push(format!(
-                "door={}",
-                match d {
-                    Door::Left => "left",
-                    Door::Right => "right",
-                }
-            ));
+            parts.push(format!("door={}", name_of(&DOOR_NAMES, &d)));
         }
         if let Some(b) = self.block {
-            let name = BLOCK_NAMES
-                .iter()
-                .find(|(_, x)| *x == b)
-                .map_or("?", |(n, _)| n);
-            parts.push(format!("block={name}"));
+            parts.push(format!("block={}", name_of(&BLOCK_NAMES, &b)));
         }
         if parts.is_empty() {
             return write!(f, "{}", self.seed);
@@ -546,22 +545,22 @@ impl std::str::FromStr for StartSpec {
             let unknown = |what: &str| bad(format!("unknown {key} {value:?}; {what}"));
             match key {
                 "drawer" => {
-                    spec.drawer = Some(match value {
-                        "open" => Drawer::Open,
-                        "closed" => Drawer::Closed,
-                        _ => return Err(unknown("the drawer is open or closed")),
-                    })
+                    spec.drawer = Some(
+                        by_name(&DRAWER_NAMES, value)
+                            .ok_or_else(|| unknown("the drawer is open or closed"))?,
+                    );
                 }
                 "door" => {
-                    spec.door = Some(match value {
-                        "left" => Door::Left,
-                        "right" => Door::Right,
-                        _ => return Err(unknown("the door is left or right")),
-                    })
+                    spec.door = Some(
+                        by_name(&DOOR_NAMES, value)
+                            .ok_or_else(|| unknown("the door is left or right"))?,
+                    );
                 }
                 "block" => {
-                    let found = BLOCK_NAMES.iter().find(|(name, _)| *name == value);
-                    spec.block = Some(found.ok_or_else(|| unknown("see the block names"))?.1);
+                    spec.block = Some(
+                        by_name(&BLOCK_NAMES, value)
+                            .ok_or_else(|| unknown("see the block names"))?,
+                    );
                 }
                 "seed" => {
                     spec.seed = value.parse().map_err(|_| {
