@@ -52,6 +52,7 @@ use crate::train::{
     Adam, CHECKPOINTS_DIR, Csv, LOSSES_CSV, Normalizer, TrainProgress, fmt_opt,
     make_device_ordinal, step_rng,
 };
+use crate::train_loop;
 
 /// Version of the task- and action-model checkpoint format.
 pub const DYNAMICS_FORMAT_VERSION: u32 = 1;
@@ -1015,9 +1016,9 @@ fn start_run(
 fn train_dynamics(
     cfg: &DynamicsConfig,
     data: Dataset,
-    mut base: DynamicsCheckpointConfig,
+    base: DynamicsCheckpointConfig,
     out_dir: &Path,
-    mut progress: impl FnMut(&TrainProgress) -> ControlFlow<()>,
+    progress: impl FnMut(&TrainProgress) -> ControlFlow<()>,
 ) -> Result<DynamicsTrainReport> {
     let kind = base.dims.kind;
     let start = Instant::now();
@@ -1027,14 +1028,14 @@ fn train_dynamics(
     let Start {
         net,
         enc,
-        mut adam,
+        adam,
         step: start_step,
         prior_wall,
         resumed_from,
         metrics: resumed_metrics,
-        interval: mut acc,
+        interval,
     } = start_run(cfg, &data, &base, &ck_root, &device)?;
-    let mut checkpoints = checkpoint::Checkpoints::new(
+    let checkpoints = checkpoint::Checkpoints::new(
         ck_root,
         (cfg.steps, cfg.eval_every, cfg.checkpoint_every),
         start_step,
@@ -1056,131 +1057,134 @@ fn train_dynamics(
             .collect::<Result<_>>()?
     };
     let csv = Csv::open_with_header(out_dir.join(LOSSES_CSV), CSV_HEADER, start_step)?;
-    let (wfile, cfile) = kind.files();
-    let save = |net: &DeltaNet,
-                adam: &Adam,
-                dir: &Path,
-                with_optim: bool,
-                step: usize,
-                metrics: (Option<f32>, Option<f32>, Option<f32>),
-                interval: &Interval,
-                base: &mut DynamicsCheckpointConfig|
-     -> Result<()> {
-        let mut weights = net.tensors();
-        weights.extend(enc.norms.tensors()?);
-        base.step = step;
-        base.metrics = CheckpointMetrics {
-            train_loss: metrics.0,
-            val_loss: metrics.1,
-            wall_s: prior_wall + start.elapsed().as_secs_f64(),
-            // A training checkpoint carries the interval; a finished model does not.
-            interval: if with_optim {
-                interval.clone()
-            } else {
-                Interval::default()
-            },
+    let (train_pairs, val_pairs) = (data.train.len(), data.val.len());
+    let mut trainee = DynamicsTrainee {
+        cfg,
+        data: &data,
+        net,
+        enc,
+        adam,
+        delta_std,
+        val_batches: &val_batches,
+        device: &device,
+        base,
+        // A run resumed at its last step reports (and rewrites the final model with) the
+        // metrics of the checkpoint it resumed from.
+        metrics: resumed_metrics,
+    };
+    let run = train_loop::Run {
+        steps: cfg.steps,
+        start_step,
+        samples_per_step: cfg.batch,
+        debug_nan_at_step: cfg.debug_nan_at_step,
+        start,
+        prior_wall,
+        csv: &csv,
+        model: (out_dir.join(kind.dir_name()), kind.files()),
+    };
+    let ended = train_loop::run(&mut trainee, run, checkpoints, interval, progress)?;
+    let (final_train_loss, final_val_loss, final_val_rmse) = trainee.metrics;
+    Ok(DynamicsTrainReport {
+        kind,
+        steps: ended.step,
+        resumed_from: resumed_from.map(|_| start_step),
+        interrupted: ended.interrupted,
+        train_pairs,
+        val_pairs,
+        final_train_loss,
+        final_val_loss,
+        final_val_rmse,
+        wall_s: ended.wall_s,
+        samples_per_s: ended.samples_per_s(start_step, cfg.batch),
+        model_dir: ended.model_dir,
+    })
+}
+
+/// The task or action model's part of the training loop ([`train_loop::run`]).
+struct DynamicsTrainee<'a> {
+    cfg: &'a DynamicsConfig,
+    data: &'a Dataset,
+    net: DeltaNet,
+    enc: Encoder,
+    adam: Adam,
+    /// The state change's scale, which the loss divides by.
+    delta_std: Tensor,
+    val_batches: &'a [(Tensor, Tensor)],
+    device: &'a Device,
+    /// The checkpoint configuration, its step and metrics set at each write.
+    base: DynamicsCheckpointConfig,
+    /// Training loss, validation loss and validation RMSE at the last evaluation.
+    metrics: (Option<f32>, Option<f32>, Option<f32>),
+}
+
+impl train_loop::Trainee for DynamicsTrainee<'_> {
+    type Loss = Tensor;
+
+    fn loss(&mut self, step: usize) -> Result<(f32, Tensor)> {
+        let mut rng = step_rng(self.cfg.seed, step);
+        let train = &self.data.train;
+        let items: Vec<Item> = (0..self.cfg.batch)
+            .map(|_| train[rng.random_range(0..train.len())])
+            .collect();
+        let (x, y) = self.data.batch(&self.enc, &items, self.device)?;
+        let (loss, _) = self.net.loss(&x, &y, &self.delta_std)?;
+        Ok((loss.to_scalar::<f32>()?, loss))
+    }
+
+    fn update(&mut self, _step: usize, value: f32, loss: Tensor) -> Result<Vec<f64>> {
+        let grads = loss.backward()?;
+        self.adam
+            .step(&self.net.params.vars, &grads, self.cfg.grad_clip)?;
+        Ok(vec![f64::from(value)])
+    }
+
+    fn evaluate(&mut self, interval: &Interval) -> Result<(Option<f32>, String)> {
+        self.metrics.0 = Some(interval.mean(0) as f32);
+        let mut val_now = None;
+        if !self.val_batches.is_empty() {
+            let (mut vl, mut vr) = (0f64, 0f64);
+            for (vx, vy) in self.val_batches {
+                let (l, r) = self.net.loss(vx, vy, &self.delta_std)?;
+                vl += f64::from(l.to_scalar::<f32>()?);
+                vr += f64::from(r.to_scalar::<f32>()?);
+            }
+            let nv = self.val_batches.len() as f64;
+            self.metrics.1 = Some((vl / nv) as f32);
+            self.metrics.2 = Some((vr / nv).sqrt() as f32);
+            val_now = self.metrics.1;
+        }
+        let (train, val, rmse) = self.metrics;
+        let columns = format!("{},{},{}", fmt_opt(train), fmt_opt(val), fmt_opt(rmse));
+        Ok((val_now, columns))
+    }
+
+    fn write(
+        &mut self,
+        dir: &Path,
+        step: usize,
+        wall_s: f64,
+        interval: Option<&Interval>,
+    ) -> Result<()> {
+        let mut weights = self.net.tensors();
+        weights.extend(self.enc.norms.tensors()?);
+        self.base.step = step;
+        self.base.metrics = CheckpointMetrics {
+            train_loss: self.metrics.0,
+            val_loss: self.metrics.1,
+            wall_s,
+            interval: interval.cloned().unwrap_or_default(),
         };
-        base.val_rmse = metrics.2;
-        let opt = with_optim.then(|| adam.tensors(&net.params.vars));
+        self.base.val_rmse = self.metrics.2;
+        let opt = interval.map(|_| self.adam.tensors(&self.net.params.vars));
         checkpoint::write_checkpoint_files(
             dir,
-            (wfile, cfile),
-            base,
+            self.base.dims.kind.files(),
+            &mut self.base,
             |c, h| c.weights_hash = h,
             &weights,
             opt.as_ref(),
         )
-    };
-    // A run resumed at its last step reports (and rewrites the final model with) the metrics
-    // of the checkpoint it resumed from.
-    let (mut last_train, mut last_val, mut last_rmse) = resumed_metrics;
-    let mut step = start_step;
-    while step < cfg.steps {
-        let mut rng = step_rng(cfg.seed, step);
-        let items: Vec<Item> = (0..cfg.batch)
-            .map(|_| data.train[rng.random_range(0..data.train.len())])
-            .collect();
-        let (x, y) = data.batch(&enc, &items, &device)?;
-        let (loss, _) = net.loss(&x, &y, &delta_std)?;
-        let mut value = loss.to_scalar::<f32>()?;
-        if cfg.debug_nan_at_step == Some(step + 1) {
-            value = f32::NAN;
-        }
-        if !value.is_finite() {
-            return Err(LearnError::NonFiniteLoss {
-                step: step + 1,
-                loss: value,
-                last_good: checkpoints.last_good().map(Path::to_path_buf),
-            });
-        }
-        let grads = loss.backward()?;
-        adam.step(&net.params.vars, &grads, cfg.grad_clip)?;
-        step += 1;
-        acc.add(&[f64::from(value)]);
-
-        let mut val_now = None;
-        if checkpoints.eval_due(step) {
-            last_train = Some(acc.mean(0) as f32);
-            if !val_batches.is_empty() {
-                let (mut vl, mut vr) = (0f64, 0f64);
-                for (vx, vy) in &val_batches {
-                    let (l, r) = net.loss(vx, vy, &delta_std)?;
-                    vl += f64::from(l.to_scalar::<f32>()?);
-                    vr += f64::from(r.to_scalar::<f32>()?);
-                }
-                let nv = val_batches.len() as f64;
-                last_val = Some((vl / nv) as f32);
-                last_rmse = Some((vr / nv).sqrt() as f32);
-                val_now = last_val;
-            }
-            csv.append(&format!(
-                "{step},{},{},{},{:.3}",
-                fmt_opt(last_train),
-                fmt_opt(last_val),
-                fmt_opt(last_rmse),
-                prior_wall + start.elapsed().as_secs_f64()
-            ))?;
-            acc = Interval::default();
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        let flow = progress(&TrainProgress {
-            step,
-            steps: cfg.steps,
-            loss: value,
-            val_loss: val_now,
-            elapsed_s: elapsed,
-            samples_per_s: ((step - start_step) * cfg.batch) as f64 / elapsed.max(1e-9),
-        });
-        let stop = flow.is_break();
-        let m = (last_train, last_val, last_rmse);
-        checkpoints.after_step(step, stop, |dir| {
-            save(&net, &adam, dir, true, step, m, &acc, &mut base)
-        })?;
-        if stop {
-            break;
-        }
     }
-    let m = (last_train, last_val, last_rmse);
-    let interrupted = checkpoints.interrupted(step);
-    let model_dir =
-        checkpoints.model_dir(step, out_dir.join(kind.dir_name()), kind.files(), |dir| {
-            save(&net, &adam, dir, false, step, m, &acc, &mut base)
-        })?;
-    let wall_s = start.elapsed().as_secs_f64();
-    Ok(DynamicsTrainReport {
-        kind,
-        steps: step,
-        resumed_from: resumed_from.map(|_| start_step),
-        interrupted,
-        train_pairs: data.train.len(),
-        val_pairs: data.val.len(),
-        final_train_loss: last_train,
-        final_val_loss: last_val,
-        final_val_rmse: last_rmse,
-        wall_s,
-        samples_per_s: ((step - start_step) * cfg.batch) as f64 / wall_s.max(1e-9),
-        model_dir,
-    })
 }
 
 // ---------------------------------------------------------------------------------------

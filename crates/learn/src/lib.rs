@@ -27,6 +27,7 @@ pub mod relabel;
 pub mod synthetic;
 pub mod tdc;
 pub mod train;
+mod train_loop;
 
 pub use checkpoint::{CheckpointConfig, Sampling, configure_sampling};
 pub use data::{

@@ -50,6 +50,7 @@ use crate::model::{Mlp, Params, Source};
 use crate::policy::{Layer, PlainMlp, dot, has_avx2, read_f32};
 use crate::relabel::split_episodes;
 use crate::train::{Adam, Csv, Normalizer, TrainProgress, fmt_opt, make_device_ordinal, step_rng};
+use crate::train_loop;
 
 /// Weights file of a TDC folder.
 pub const TDC_WEIGHTS_FILE: &str = "tdc.safetensors";
@@ -568,7 +569,7 @@ pub fn train_tdc(
     cfg: &TdcConfig,
     data_dirs: &[&Path],
     out_dir: &Path,
-    mut progress: impl FnMut(&TrainProgress) -> ControlFlow<()>,
+    progress: impl FnMut(&TrainProgress) -> ControlFlow<()>,
 ) -> Result<TdcTrainReport> {
     cfg.validate()?;
     let start = Instant::now();
@@ -589,7 +590,7 @@ pub fn train_tdc(
 
     std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
     let ck_root = out_dir.join(crate::train::CHECKPOINTS_DIR);
-    let mut base = TdcCheckpointConfig {
+    let base = TdcCheckpointConfig {
         format_version: TDC_FORMAT_VERSION,
         dims: dims.clone(),
         layout: meta.layout.clone(),
@@ -603,7 +604,7 @@ pub fn train_tdc(
     };
 
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (net, norm, mut adam, start_step, prior, resumed_from, last_good) =
+    let (net, norm, adam, start_step, prior, resumed_from, last_good) =
         if let Some((step, dir)) = existing.last() {
             let old = read_tdc_config(dir)?;
             check_resume(dir, &old, &base)?;
@@ -640,8 +641,6 @@ pub fn train_tdc(
             let adam = Adam::new(&net.params.vars, cfg.lr)?;
             (net, norm, adam, 0, Default::default(), None, None)
         };
-    let prior_wall = prior.0.wall_s;
-
     let val_batches: Vec<PairBatch> = match &val_sampler {
         Some(vs) => {
             let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ VAL_SALT);
@@ -659,139 +658,145 @@ pub fn train_tdc(
         CSV_HEADER,
         start_step,
     )?;
-
     // Loss and accuracy since the last evaluation (a resumed run goes on with its checkpoint's).
-    let mut acc = prior
+    let interval = prior
         .0
         .interval
         .resumed(2, last_good.as_deref().unwrap_or(out_dir))?;
-    // A resumed run reports its checkpoint's metrics until it evaluates again.
-    let (mut last_train, mut last_val, mut last_val_acc) =
-        (prior.0.train_loss, prior.0.val_loss, prior.1);
-    let mut step = start_step;
-    let mut checkpoints = checkpoint::Checkpoints::new(
+    let checkpoints = checkpoint::Checkpoints::new(
         ck_root,
         (cfg.steps, cfg.eval_every, cfg.checkpoint_every),
         start_step,
         last_good,
     );
-    let save = |net: &TdcNet,
-                adam: &Adam,
-                dir: &Path,
-                with_optim: bool,
-                step: usize,
-                metrics: (Option<f32>, Option<f32>, Option<f32>),
-                interval: &Interval,
-                base: &mut TdcCheckpointConfig|
-     -> Result<()> {
-        let mut weights = net.tensors();
-        weights.extend(norm.tensors()?);
-        base.step = step;
-        base.metrics = CheckpointMetrics {
-            train_loss: metrics.0,
-            val_loss: metrics.1,
-            wall_s: prior_wall + start.elapsed().as_secs_f64(),
-            // A training checkpoint carries the interval; a finished model does not.
-            interval: if with_optim {
-                interval.clone()
-            } else {
-                Interval::default()
-            },
+    let mut trainee = TdcTrainee {
+        cfg,
+        data: &data,
+        net,
+        norm,
+        adam,
+        sampler: &train_sampler,
+        val_batches: &val_batches,
+        device: &device,
+        base,
+        // A resumed run reports its checkpoint's metrics until it evaluates again.
+        metrics: (prior.0.train_loss, prior.0.val_loss, prior.1),
+    };
+    let run = train_loop::Run {
+        steps: cfg.steps,
+        start_step,
+        samples_per_step: cfg.batch,
+        debug_nan_at_step: None,
+        start,
+        prior_wall: prior.0.wall_s,
+        csv: &csv,
+        model: (out_dir.join(TDC_DIR), (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE)),
+    };
+    let ended = train_loop::run(&mut trainee, run, checkpoints, interval, progress)?;
+    let (final_train_loss, final_val_loss, final_val_accuracy) = trainee.metrics;
+    Ok(TdcTrainReport {
+        steps: ended.step,
+        resumed_from,
+        interrupted: ended.interrupted,
+        final_train_loss,
+        final_val_loss,
+        final_val_accuracy,
+        wall_s: ended.wall_s,
+        pairs_per_s: ended.samples_per_s(start_step, cfg.batch),
+        tdc_dir: ended.model_dir,
+    })
+}
+
+/// The TDC's part of the training loop ([`train_loop::run`]).
+struct TdcTrainee<'a> {
+    cfg: &'a TdcConfig,
+    data: &'a [PlayData],
+    net: TdcNet,
+    norm: Normalizer,
+    adam: Adam,
+    sampler: &'a PairSampler,
+    val_batches: &'a [PairBatch],
+    device: &'a Device,
+    /// The checkpoint configuration, its step and metrics set at each write.
+    base: TdcCheckpointConfig,
+    /// Training loss, validation loss and validation accuracy at the last evaluation.
+    metrics: (Option<f32>, Option<f32>, Option<f32>),
+}
+
+impl train_loop::Trainee for TdcTrainee<'_> {
+    /// The loss and the batch's accuracy.
+    type Loss = (Tensor, f32);
+
+    fn loss(&mut self, step: usize) -> Result<(f32, Self::Loss)> {
+        let mut rng = step_rng(self.cfg.seed, step);
+        let pairs: Vec<Pair> = (0..self.cfg.batch)
+            .map(|_| self.sampler.sample(&mut rng))
+            .collect();
+        let batch = build_batch(self.data, &self.norm, &pairs, self.device)?;
+        let (loss, hit) = batch_loss(&self.net, &batch)?;
+        Ok((loss.to_scalar::<f32>()?, (loss, hit)))
+    }
+
+    fn update(&mut self, _step: usize, value: f32, (loss, hit): Self::Loss) -> Result<Vec<f64>> {
+        let grads = loss.backward()?;
+        self.adam
+            .step(&self.net.params.vars, &grads, self.cfg.grad_clip)?;
+        Ok(vec![f64::from(value), f64::from(hit)])
+    }
+
+    fn evaluate(&mut self, interval: &Interval) -> Result<(Option<f32>, String)> {
+        self.metrics.0 = Some(interval.mean(0) as f32);
+        let mut val_now = None;
+        if !self.val_batches.is_empty() {
+            let (mut tl, mut ta) = (0f64, 0f64);
+            for vb in self.val_batches {
+                let (l, a) = batch_loss(&self.net, vb)?;
+                tl += f64::from(l.to_scalar::<f32>()?);
+                ta += f64::from(a);
+            }
+            let nv = self.val_batches.len() as f64;
+            self.metrics.1 = Some((tl / nv) as f32);
+            self.metrics.2 = Some((ta / nv) as f32);
+            val_now = self.metrics.1;
+        }
+        let (train, val, val_acc) = self.metrics;
+        let columns = format!(
+            "{},{},{},{}",
+            fmt_opt(train),
+            fmt_opt(Some(interval.mean(1) as f32)),
+            fmt_opt(val),
+            fmt_opt(val_acc),
+        );
+        Ok((val_now, columns))
+    }
+
+    fn write(
+        &mut self,
+        dir: &Path,
+        step: usize,
+        wall_s: f64,
+        interval: Option<&Interval>,
+    ) -> Result<()> {
+        let mut weights = self.net.tensors();
+        weights.extend(self.norm.tensors()?);
+        self.base.step = step;
+        self.base.metrics = CheckpointMetrics {
+            train_loss: self.metrics.0,
+            val_loss: self.metrics.1,
+            wall_s,
+            interval: interval.cloned().unwrap_or_default(),
         };
-        base.val_accuracy = metrics.2;
-        let opt = with_optim.then(|| adam.tensors(&net.params.vars));
+        self.base.val_accuracy = self.metrics.2;
+        let opt = interval.map(|_| self.adam.tensors(&self.net.params.vars));
         checkpoint::write_checkpoint_files(
             dir,
             (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE),
-            base,
+            &mut self.base,
             |c, h| c.weights_hash = h,
             &weights,
             opt.as_ref(),
         )
-    };
-    while step < cfg.steps {
-        let mut rng = step_rng(cfg.seed, step);
-        let pairs: Vec<Pair> = (0..cfg.batch)
-            .map(|_| train_sampler.sample(&mut rng))
-            .collect();
-        let batch = build_batch(&data, &norm, &pairs, &device)?;
-        let (loss, hit) = batch_loss(&net, &batch)?;
-        let value = loss.to_scalar::<f32>()?;
-        if !value.is_finite() {
-            return Err(LearnError::NonFiniteLoss {
-                step: step + 1,
-                loss: value,
-                last_good: checkpoints.last_good().map(Path::to_path_buf),
-            });
-        }
-        let grads = loss.backward()?;
-        adam.step(&net.params.vars, &grads, cfg.grad_clip)?;
-        step += 1;
-        acc.add(&[f64::from(value), f64::from(hit)]);
-
-        let mut val_now = None;
-        if checkpoints.eval_due(step) {
-            last_train = Some(acc.mean(0) as f32);
-            if !val_batches.is_empty() {
-                let (mut tl, mut ta) = (0f64, 0f64);
-                for vb in &val_batches {
-                    let (l, a) = batch_loss(&net, vb)?;
-                    tl += f64::from(l.to_scalar::<f32>()?);
-                    ta += f64::from(a);
-                }
-                let nv = val_batches.len() as f64;
-                last_val = Some((tl / nv) as f32);
-                last_val_acc = Some((ta / nv) as f32);
-                val_now = last_val;
-            }
-            csv.append(&format!(
-                "{step},{},{},{},{},{:.3}",
-                fmt_opt(last_train),
-                fmt_opt(Some(acc.mean(1) as f32)),
-                fmt_opt(last_val),
-                fmt_opt(last_val_acc),
-                prior_wall + start.elapsed().as_secs_f64()
-            ))?;
-            acc = Interval::default();
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        let flow = progress(&TrainProgress {
-            step,
-            steps: cfg.steps,
-            loss: value,
-            val_loss: val_now,
-            elapsed_s: elapsed,
-            samples_per_s: ((step - start_step) * cfg.batch) as f64 / elapsed.max(1e-9),
-        });
-        let stop = flow.is_break();
-        let m = (last_train, last_val, last_val_acc);
-        checkpoints.after_step(step, stop, |dir| {
-            save(&net, &adam, dir, true, step, m, &acc, &mut base)
-        })?;
-        if stop {
-            break;
-        }
     }
-    let m = (last_train, last_val, last_val_acc);
-    let interrupted = checkpoints.interrupted(step);
-    let tdc_dir = checkpoints.model_dir(
-        step,
-        out_dir.join(TDC_DIR),
-        (TDC_WEIGHTS_FILE, TDC_CONFIG_FILE),
-        |dir| save(&net, &adam, dir, false, step, m, &acc, &mut base),
-    )?;
-    let wall_s = start.elapsed().as_secs_f64();
-    Ok(TdcTrainReport {
-        steps: step,
-        resumed_from,
-        interrupted,
-        final_train_loss: last_train,
-        final_val_loss: last_val,
-        final_val_accuracy: last_val_acc,
-        wall_s,
-        pairs_per_s: ((step - start_step) * cfg.batch) as f64 / wall_s.max(1e-9),
-        tdc_dir,
-    })
 }
 
 fn check_resume(dir: &Path, old: &TdcCheckpointConfig, new: &TdcCheckpointConfig) -> Result<()> {

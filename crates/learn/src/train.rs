@@ -25,6 +25,7 @@ use crate::data::PlayData;
 use crate::error::{LearnError, Result, io_err};
 use crate::model::{Arch, Batch, KlTerm, Model, ModelDims, Source};
 use crate::relabel::{GoalMix, GoalMixer, Window, WindowSampler, split_episodes};
+use crate::train_loop;
 
 /// Training configuration (serde, TOML/JSON friendly; every field has a default).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -949,7 +950,7 @@ pub fn train_on_data(
     cfg: &TrainConfig,
     data: &PlayData,
     out_dir: &Path,
-    mut progress: impl FnMut(&TrainProgress) -> ControlFlow<()>,
+    progress: impl FnMut(&TrainProgress) -> ControlFlow<()>,
 ) -> Result<TrainReport> {
     cfg.validate()?;
     let start = Instant::now();
@@ -994,7 +995,7 @@ pub fn train_on_data(
 
     std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
     let ck_root = out_dir.join(CHECKPOINTS_DIR);
-    let mut base_cfg = CheckpointConfig {
+    let base_cfg = CheckpointConfig {
         format_version: CHECKPOINT_VERSION,
         dims: dims.clone(),
         action_low: scale.low.clone(),
@@ -1011,7 +1012,7 @@ pub fn train_on_data(
 
     // Resume or start fresh.
     let existing = checkpoint::list_checkpoints(&ck_root)?;
-    let (model, norm, mut adam, start_step, prior, resumed_from, last_good, resumed_opt) =
+    let (model, norm, adam, start_step, prior, resumed_from, last_good, resumed_opt) =
         if let Some((step, dir)) = existing.last() {
             let old = checkpoint::read_config(dir)?;
             check_resume(dir, &old, &base_cfg)?;
@@ -1068,8 +1069,7 @@ pub fn train_on_data(
                 None,
             )
         };
-    let prior_wall = prior.wall_s;
-    let mut ema = match cfg.ema {
+    let ema = match cfg.ema {
         Some(d) => {
             let mut e = Ema::new(d, &model.params.vars)?;
             if let Some((map, path)) = &resumed_opt {
@@ -1113,166 +1113,163 @@ pub fn train_on_data(
         None => Vec::new(),
     };
     let csv = Csv::open(out_dir.join(crate::train::LOSSES_CSV), start_step)?;
-
-    let samples_per_step = cfg.batch * cfg.steps_per_window;
-    // Loss, NLL, KL since the last evaluation (a resumed run goes on with its checkpoint's).
-    let mut acc = prior
-        .interval
-        .resumed(3, last_good.as_deref().unwrap_or(out_dir))?;
-    // A resumed run reports its checkpoint's losses until it evaluates again (a finished run
-    // that is rerun reports its final ones).
-    let mut last_train = prior.train_loss;
-    let mut last_val = prior.val_loss;
-    let mut step = start_step;
-    let mut checkpoints = checkpoint::Checkpoints::new(
+    let checkpoints = checkpoint::Checkpoints::new(
         ck_root,
         (cfg.steps, cfg.eval_every, cfg.checkpoint_every),
         start_step,
-        last_good,
+        last_good.clone(),
     );
-    let save = |model: &Model,
-                adam: &Adam,
-                ema: Option<&Ema>,
-                dir: &Path,
-                step: usize,
-                train_loss: Option<f32>,
-                val_loss: Option<f32>,
-                interval: &Interval,
-                base: &mut CheckpointConfig|
-     -> Result<()> {
-        let mut weights = model.tensors();
-        weights.extend(norm.tensors()?);
-        base.step = step;
-        base.metrics = CheckpointMetrics {
-            train_loss,
-            val_loss,
-            wall_s: prior_wall + start.elapsed().as_secs_f64(),
-            interval: interval.clone(),
-        };
-        let mut opt = adam.tensors(&model.params.vars);
-        if let Some(e) = ema {
-            opt.extend(e.tensors(&model.params.vars));
-        }
-        checkpoint::write_checkpoint(dir, base, &weights, Some(&opt))
+    // Loss, NLL, KL since the last evaluation (a resumed run goes on with its checkpoint's).
+    let interval = prior
+        .interval
+        .resumed(3, last_good.as_deref().unwrap_or(out_dir))?;
+    let samples_per_step = cfg.batch * cfg.steps_per_window;
+    let mut trainee = PolicyTrainee {
+        cfg,
+        model,
+        norm: &norm,
+        adam,
+        ema,
+        batcher: &batcher,
+        sampler: &train_sampler,
+        val_batches: &val_batches,
+        base: base_cfg,
+        // A resumed run reports its checkpoint's losses until it evaluates again (a finished
+        // run that is rerun reports its final ones).
+        train_loss: prior.train_loss,
+        val_loss: prior.val_loss,
     };
+    let run = train_loop::Run {
+        steps: cfg.steps,
+        start_step,
+        samples_per_step,
+        debug_nan_at_step: cfg.debug_nan_at_step,
+        start,
+        prior_wall: prior.wall_s,
+        csv: &csv,
+        model: (
+            out_dir.join(POLICY_DIR),
+            (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
+        ),
+    };
+    let ended = train_loop::run(&mut trainee, run, checkpoints, interval, progress)?;
+    Ok(TrainReport {
+        steps: ended.step,
+        resumed_from,
+        interrupted: ended.interrupted,
+        final_train_loss: trainee.train_loss,
+        final_val_loss: trainee.val_loss,
+        wall_s: ended.wall_s,
+        total_wall_s: prior.wall_s + ended.wall_s,
+        samples_per_s: ended.samples_per_s(start_step, samples_per_step),
+        policy_dir: ended.model_dir,
+    })
+}
 
-    while step < cfg.steps {
-        let mut rng = step_rng(cfg.seed, step);
-        let windows = train_sampler.sample_batch(cfg.batch, &mut rng);
-        let mut mix_rng = step_rng(cfg.seed ^ MIX_SALT, step);
-        let batch = batcher.build(&windows, &train_sampler, &mut rng, &mut mix_rng)?;
-        let loss = model.loss(&batch, cfg.kl_term())?;
-        let mut value = loss.total.to_scalar::<f32>()?;
-        if cfg.debug_nan_at_step == Some(step + 1) {
-            value = f32::NAN;
-        }
-        if !value.is_finite() {
-            return Err(LearnError::NonFiniteLoss {
-                step: step + 1,
-                loss: value,
-                last_good: checkpoints.last_good().map(Path::to_path_buf),
-            });
-        }
+/// The policy's part of the training loop ([`train_loop::run`]).
+struct PolicyTrainee<'a> {
+    cfg: &'a TrainConfig,
+    model: Model,
+    norm: &'a Normalizer,
+    adam: Adam,
+    /// The weight average, when the configuration asks for one: it is the written policy.
+    ema: Option<Ema>,
+    batcher: &'a Batcher<'a>,
+    sampler: &'a WindowSampler,
+    val_batches: &'a [Batch],
+    /// The checkpoint configuration, its step and metrics set at each write.
+    base: CheckpointConfig,
+    train_loss: Option<f32>,
+    val_loss: Option<f32>,
+}
+
+impl train_loop::Trainee for PolicyTrainee<'_> {
+    type Loss = crate::model::Loss;
+
+    fn loss(&mut self, step: usize) -> Result<(f32, Self::Loss)> {
+        let mut rng = step_rng(self.cfg.seed, step);
+        let windows = self.sampler.sample_batch(self.cfg.batch, &mut rng);
+        let mut mix_rng = step_rng(self.cfg.seed ^ MIX_SALT, step);
+        let batch = self
+            .batcher
+            .build(&windows, self.sampler, &mut rng, &mut mix_rng)?;
+        let loss = self.model.loss(&batch, self.cfg.kl_term())?;
+        Ok((loss.total.to_scalar::<f32>()?, loss))
+    }
+
+    fn update(&mut self, step: usize, value: f32, loss: Self::Loss) -> Result<Vec<f64>> {
+        let vars = &self.model.params.vars;
         let grads = loss.total.backward()?;
-        adam.lr = lr_at(cfg, step);
-        adam.step(&model.params.vars, &grads, cfg.grad_clip)?;
-        step += 1;
-        if let Some(e) = &mut ema {
-            e.update(&model.params.vars, step)?;
+        self.adam.lr = lr_at(self.cfg, step);
+        self.adam.step(vars, &grads, self.cfg.grad_clip)?;
+        if let Some(e) = &mut self.ema {
+            e.update(vars, step + 1)?;
         }
         let kl = match &loss.kl {
             Some(kl) => f64::from(kl.to_scalar::<f32>()?),
             None => 0.0,
         };
-        acc.add(&[
+        Ok(vec![
             f64::from(value),
             f64::from(loss.nll.to_scalar::<f32>()?),
             kl,
-        ]);
-
-        let mut val_now = None;
-        if checkpoints.eval_due(step) {
-            last_train = Some(acc.mean(0) as f32);
-            if !val_batches.is_empty() {
-                let mut tot = 0f64;
-                for vb in &val_batches {
-                    tot += f64::from(model.loss(vb, cfg.kl_term())?.total.to_scalar::<f32>()?);
-                }
-                last_val = Some((tot / val_batches.len() as f64) as f32);
-                val_now = last_val;
-            }
-            let kl = (cfg.arch == Arch::Lmp).then_some(acc.mean(2) as f32);
-            csv.append(&format!(
-                "{step},{},{},{},{},{:.3}",
-                fmt_opt(last_train),
-                fmt_opt(Some(acc.mean(1) as f32)),
-                fmt_opt(kl),
-                fmt_opt(last_val),
-                prior_wall + start.elapsed().as_secs_f64()
-            ))?;
-            acc = Interval::default();
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        let flow = progress(&TrainProgress {
-            step,
-            steps: cfg.steps,
-            loss: value,
-            val_loss: val_now,
-            elapsed_s: elapsed,
-            samples_per_s: ((step - start_step) * samples_per_step) as f64 / elapsed.max(1e-9),
-        });
-        let stop = flow.is_break();
-        checkpoints.after_step(step, stop, |dir| {
-            save(
-                &model,
-                &adam,
-                ema.as_ref(),
-                dir,
-                step,
-                last_train,
-                last_val,
-                &acc,
-                &mut base_cfg,
-            )
-        })?;
-        if stop {
-            break;
-        }
+        ])
     }
 
-    let interrupted = checkpoints.interrupted(step);
-    let policy_dir = checkpoints.model_dir(
-        step,
-        out_dir.join(POLICY_DIR),
-        (checkpoint::WEIGHTS_FILE, checkpoint::CONFIG_FILE),
-        |dir| {
-            let mut weights = match &ema {
-                Some(e) => e.weights(&model.params.vars),
-                None => model.tensors(),
-            };
-            weights.extend(norm.tensors()?);
-            base_cfg.step = step;
-            base_cfg.metrics = CheckpointMetrics {
-                train_loss: last_train,
-                val_loss: last_val,
-                wall_s: prior_wall + start.elapsed().as_secs_f64(),
-                interval: Interval::default(),
-            };
-            checkpoint::write_checkpoint(dir, &mut base_cfg, &weights, None)
-        },
-    )?;
-    let wall_s = start.elapsed().as_secs_f64();
-    Ok(TrainReport {
-        steps: step,
-        resumed_from,
-        interrupted,
-        final_train_loss: last_train,
-        final_val_loss: last_val,
-        wall_s,
-        total_wall_s: prior_wall + wall_s,
-        samples_per_s: ((step - start_step) * samples_per_step) as f64 / wall_s.max(1e-9),
-        policy_dir,
-    })
+    fn evaluate(&mut self, interval: &Interval) -> Result<(Option<f32>, String)> {
+        self.train_loss = Some(interval.mean(0) as f32);
+        let mut val_now = None;
+        if !self.val_batches.is_empty() {
+            let mut tot = 0f64;
+            for vb in self.val_batches {
+                let loss = self.model.loss(vb, self.cfg.kl_term())?;
+                tot += f64::from(loss.total.to_scalar::<f32>()?);
+            }
+            self.val_loss = Some((tot / self.val_batches.len() as f64) as f32);
+            val_now = self.val_loss;
+        }
+        let kl = (self.cfg.arch == Arch::Lmp).then_some(interval.mean(2) as f32);
+        let columns = format!(
+            "{},{},{},{}",
+            fmt_opt(self.train_loss),
+            fmt_opt(Some(interval.mean(1) as f32)),
+            fmt_opt(kl),
+            fmt_opt(self.val_loss),
+        );
+        Ok((val_now, columns))
+    }
+
+    fn write(
+        &mut self,
+        dir: &Path,
+        step: usize,
+        wall_s: f64,
+        interval: Option<&Interval>,
+    ) -> Result<()> {
+        let vars = &self.model.params.vars;
+        // The weight average, when there is one, is the written policy; a checkpoint keeps
+        // it with the optimiser's state.
+        let mut weights = match (&self.ema, interval) {
+            (Some(e), None) => e.weights(vars),
+            _ => self.model.tensors(),
+        };
+        weights.extend(self.norm.tensors()?);
+        let optim = interval.map(|_| {
+            let mut optim = self.adam.tensors(vars);
+            if let Some(e) = &self.ema {
+                optim.extend(e.tensors(vars));
+            }
+            optim
+        });
+        self.base.step = step;
+        self.base.metrics = CheckpointMetrics {
+            train_loss: self.train_loss,
+            val_loss: self.val_loss,
+            wall_s,
+            interval: interval.cloned().unwrap_or_default(),
+        };
+        checkpoint::write_checkpoint(dir, &mut self.base, &weights, optim.as_ref())
+    }
 }
 
 /// Whether a run on `data_hash` may start from a policy trained on `init_hash`: the same
