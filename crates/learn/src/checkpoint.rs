@@ -211,22 +211,53 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
     Ok(cfg)
 }
 
-/// For a run starting afresh: refuses a final-model folder `dir` that already holds files
-/// (a finished run's model whose checkpoints are gone, or a model copied there), which the run
-/// would otherwise replace without a word.
-pub fn refuse_finished_model(dir: &Path, what: &'static str) -> Result<()> {
+/// For a run starting afresh in `out_dir` (no checkpoints there to resume), before it writes
+/// anything:
+/// - refuses a folder holding what a training run does not write there (its `losses.csv`,
+///   `checkpoints/` and the final model's folder `model`), e.g. a trained model, play data or
+///   rollouts given as `--out`: the run would replace their `losses.csv` and mix its files
+///   with theirs (names beginning with `.` are not counted);
+/// - refuses a final-model folder `out_dir/model` that already holds files (a finished run's
+///   model whose checkpoints are gone, or a model copied there), which the run would
+///   otherwise replace without a word.
+pub fn refuse_fresh_start_over(out_dir: &Path, model: &str, what: &'static str) -> Result<()> {
+    let own = [
+        crate::train::LOSSES_CSV,
+        crate::train::CHECKPOINTS_DIR,
+        model,
+    ];
+    let mut foreign: Vec<String> = std::fs::read_dir(out_dir)
+        .map_err(io_err(out_dir))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.') && !own.contains(&n.as_str()))
+        .collect();
+    if !foreign.is_empty() {
+        foreign.sort();
+        let shown = foreign.len().min(4);
+        let mut found = foreign[..shown].join(", ");
+        if foreign.len() > shown {
+            found.push_str(&format!(" and {} more", foreign.len() - shown));
+        }
+        return Err(LearnError::Config(format!(
+            "--out {} holds {found}, which a {what} training run does not write (it writes \
+             {}, {}/ and {model}/ there): training there would replace or mix with what it \
+             holds; give a new or empty folder",
+            out_dir.display(),
+            crate::train::LOSSES_CSV,
+            crate::train::CHECKPOINTS_DIR,
+        )));
+    }
+    let dir = out_dir.join(model);
     if dir.is_file() {
         return Err(LearnError::Config(format!(
             "{} is a file where the trained {what} would go; give another --out",
             dir.display()
         )));
     }
-    let holds_files = std::fs::read_dir(dir).is_ok_and(|mut e| e.next().is_some());
+    let holds_files = std::fs::read_dir(&dir).is_ok_and(|mut e| e.next().is_some());
     if holds_files {
-        return Err(LearnError::FinishedModel {
-            dir: dir.to_path_buf(),
-            what,
-        });
+        return Err(LearnError::FinishedModel { dir, what });
     }
     Ok(())
 }

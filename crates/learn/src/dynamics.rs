@@ -966,8 +966,8 @@ fn start_run(
     let existing = checkpoint::list_checkpoints(ck_root)?;
     let Some((step, dir)) = existing.last() else {
         // `ck_root` is `<out>/checkpoints`; the final model goes beside it.
-        let model_dir = ck_root.with_file_name(kind.dir_name());
-        checkpoint::refuse_finished_model(&model_dir, kind.noun())?;
+        let out_dir = ck_root.parent().unwrap_or(Path::new("."));
+        checkpoint::refuse_fresh_start_over(out_dir, kind.dir_name(), kind.noun())?;
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let net = DeltaNet::new(&base.dims, Source::Init(&mut init_rng), device)?;
         let adam = Adam::new(&net.params.vars, cfg.lr)?;

@@ -634,7 +634,7 @@ pub fn train_tdc(
                 Some(dir.clone()),
             )
         } else {
-            checkpoint::refuse_finished_model(&out_dir.join(TDC_DIR), "TDC")?;
+            checkpoint::refuse_fresh_start_over(out_dir, TDC_DIR, "TDC")?;
             let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
             let net = TdcNet::new(&dims, Source::Init(&mut init_rng), &device)?;
             let norm = fit_normalizer(&data, &train_eps);

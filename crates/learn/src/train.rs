@@ -1047,7 +1047,7 @@ pub fn train_on_data(
                 Some((opt_map, opt_path)),
             )
         } else {
-            checkpoint::refuse_finished_model(&out_dir.join(POLICY_DIR), "policy")?;
+            checkpoint::refuse_fresh_start_over(out_dir, POLICY_DIR, "policy")?;
             let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
             let model = Model::new(&dims, Source::Init(&mut init_rng), &device)?;
             let mut norm = Normalizer::fit(data, &train_eps);

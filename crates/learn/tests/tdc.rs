@@ -176,6 +176,25 @@ fn resumed_run_equals_uninterrupted_run() {
     assert!(matches!(&e, LearnError::FinishedModel { .. }), "{e}");
     assert!(e.to_string().contains("already holds a trained TDC"), "{e}");
     assert_eq!(weights(&rest.tdc_dir), before);
+
+    // A trained model's own folder given as --out (its files, not a training run's) is
+    // refused before anything is written: its losses.csv stays as it was.
+    let model = tmp.path().join("b/tdc");
+    let csv = model.join("losses.csv");
+    std::fs::write(&csv, "step,train_loss\n1,2.0\n").unwrap();
+    let e = train_tdc(&c, &[d.as_path()], &model, |_| ControlFlow::Continue(())).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("holds tdc.json, tdc.safetensors, which a TDC training run does not write"),
+        "{msg}"
+    );
+    assert!(msg.contains("give a new or empty folder"), "{msg}");
+    assert_eq!(
+        std::fs::read_to_string(&csv).unwrap(),
+        "step,train_loss\n1,2.0\n"
+    );
+    assert!(!model.join("checkpoints").exists());
+    assert_eq!(weights(&rest.tdc_dir), before);
 }
 
 #[test]
