@@ -8,7 +8,7 @@ use clap::Args;
 /// Arguments of `belt chains`.
 #[derive(Debug, Args)]
 pub struct ChainsArgs {
-    /// Chain length k.
+    /// Chain length k (1 to 6).
     #[arg(long, default_value_t = 4)]
     length: usize,
     /// Print every chain, one per line, its tasks joined by commas as `--chain` takes them.

@@ -183,7 +183,7 @@ enum TaskModelWhat {
         model: PathBuf,
         /// A D_π rollout folder to check on (its held-out rollouts if the model was trained on
         /// it); default: fresh rollouts.
-        #[arg(long)]
+        #[arg(long, value_parser = crate::one_folder)]
         data: Option<PathBuf>,
         #[command(flatten)]
         fresh: FreshArgs,

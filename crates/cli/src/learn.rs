@@ -244,8 +244,8 @@ enum TrainWhat {
     },
     /// Train the task model p(x_{t+T} | x_t, x_g, z, T) on D_π rollouts.
     TaskModel {
-        /// D_π rollout folder (from `belt rollouts`).
-        #[arg(long)]
+        /// D_π rollout folder (from `belt rollouts`; one folder).
+        #[arg(long, value_parser = crate::one_folder)]
         data: PathBuf,
         #[command(flatten)]
         common: TrainCommon,
@@ -412,7 +412,8 @@ enum PolicyWhat {
         /// Tasks to trace, comma-separated (default: all 18).
         #[arg(long)]
         tasks: Option<String>,
-        /// Output file (JSON: settings, state and action names, one entry per trial).
+        /// Output file (JSON: settings, state and action names, one entry per trial; a trace
+        /// there is replaced, a file of another kind is refused).
         #[arg(long)]
         out: PathBuf,
         /// Print the per-task summary as one JSON object on the last line.
@@ -549,6 +550,7 @@ fn trace(bench: &BenchArgs, tasks: Option<&str>, out: &std::path::Path, json: bo
         "--out",
         out,
         &[("the traced policy's folder", &bench.model)],
+        Some(&crate::FileKind::POLICY_TRACE),
     )?;
     let (policy, cfg) = bench.load()?;
     let mut tasks = match tasks {

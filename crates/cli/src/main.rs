@@ -137,6 +137,19 @@ pub(crate) fn data_folder(s: &str) -> std::result::Result<std::path::PathBuf, St
     Ok(s.into())
 }
 
+/// Parses a `--data` that takes one folder: a comma-separated list (no such folder exists)
+/// is refused with what is accepted.
+pub(crate) fn one_folder(s: &str) -> std::result::Result<std::path::PathBuf, String> {
+    if s.contains(',') && !std::path::Path::new(s).exists() {
+        return Err(
+            "this --data takes one folder, not a list: give one D_π rollouts folder \
+                    (from `belt rollouts`)"
+                .into(),
+        );
+    }
+    Ok(s.into())
+}
+
 /// Writes `bytes` to the output file `path`, creating its folder; through a temporary file
 /// and a rename, so a killed run leaves the file whole or as it was.
 pub(crate) fn write_output(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
@@ -147,20 +160,81 @@ pub(crate) fn write_output(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
     Ok(belt_learn::data::write_atomic(path, bytes)?)
 }
 
+/// What a command writes into a single output file: a JSON object with these `fields`
+/// among its own. An existing file at the output path is replaced only when it holds one
+/// (or is empty), so that a mistyped path does not replace a file of another kind.
+pub(crate) struct FileKind {
+    /// What the file is, as the refusal names it.
+    pub noun: &'static str,
+    /// Top-level fields every such file has.
+    pub fields: &'static [&'static str],
+}
+
+impl FileKind {
+    /// `belt plan --out`.
+    pub const PLAN: Self = Self {
+        noun: "a plan (`belt plan --out`)",
+        fields: &["problem", "edges", "states"],
+    };
+    /// `belt goals --out`.
+    pub const GOALS: Self = Self {
+        noun: "goal samples (`belt goals --out`)",
+        fields: &["layout_hash", "goals"],
+    };
+    /// `belt execute --trace`.
+    pub const EXECUTION_TRACE: Self = Self {
+        noun: "an execution trace (`belt execute --trace`)",
+        fields: &["state_names", "planned", "executions"],
+    };
+    /// `belt policy trace --out`.
+    pub const POLICY_TRACE: Self = Self {
+        noun: "a policy trace (`belt policy trace --out`)",
+        fields: &["state_names", "action_names", "trials"],
+    };
+
+    /// Whether the file at `path` is empty or one of these.
+    fn holds_one(&self, path: &std::path::Path) -> bool {
+        let Ok(bytes) = std::fs::read(path) else {
+            return false;
+        };
+        if bytes.iter().all(u8::is_ascii_whitespace) {
+            return true;
+        }
+        serde_json::from_slice::<serde_json::Value>(&bytes)
+            .ok()
+            .and_then(|v| {
+                let o = v.as_object()?;
+                Some(self.fields.iter().all(|f| o.contains_key(*f)))
+            })
+            .unwrap_or(false)
+    }
+}
+
 /// Checks, before a run's work, that the file `path` given as `flag` is none of the run's
 /// `inputs` ([`refuse_writing_over_inputs`]) and can be written where [`write_output`] will
-/// write it: no folder or special file stands in its place, none of its folders is a file,
-/// and the nearest of them that exists takes new entries. The check leaves nothing behind.
-/// A bad place is named now, rather than after the work, which would then be lost.
+/// write it: the path does not end in a separator, no folder or special file stands in its
+/// place, none of its folders is a file, and the nearest of them that exists takes new
+/// entries; and that a file already there is empty or of the `kind` the run writes (`None`:
+/// the command checks that itself). The check leaves nothing behind. A bad place is named
+/// now, rather than after the work, which would then be lost.
 pub(crate) fn check_output_file(
     flag: &str,
     path: &std::path::Path,
     inputs: &[(&str, impl AsRef<std::path::Path>)],
+    kind: Option<&FileKind>,
 ) -> Result<()> {
     refuse_writing_over_inputs(flag, path, inputs)?;
     if path.is_dir() {
         anyhow::bail!(
             "{flag} {} is a folder; give the path of a file (new or existing)",
+            path.display()
+        );
+    }
+    let text = path.as_os_str().to_string_lossy();
+    if text.ends_with(std::path::is_separator) {
+        anyhow::bail!(
+            "{flag} {} ends in a path separator, which names a folder; give the path of a \
+             file (new or existing)",
             path.display()
         );
     }
@@ -173,6 +247,16 @@ pub(crate) fn check_output_file(
             path.display()
         );
     }
+    if let Some(kind) = kind.filter(|_| path.is_file()) {
+        if !kind.holds_one(path) {
+            anyhow::bail!(
+                "{flag} {} already holds a file that is not {}, which this run would \
+                 replace; give another path, or remove the file first",
+                path.display(),
+                kind.noun
+            );
+        }
+    }
     let dir = path.parent().unwrap_or(std::path::Path::new(""));
     check_place(flag, path, dir)
 }
@@ -180,11 +264,6 @@ pub(crate) fn check_output_file(
 /// [`check_output_file`] for the folder `dir` given as `flag`: no file stands in its place
 /// or in one of its parents' places, and it, or the nearest of its parents that exists,
 /// takes new entries.
-/// The progress-bar style of the CLI's long jobs, from an indicatif `template`.
-pub(crate) fn bar_style(template: &str) -> Result<indicatif::ProgressStyle> {
-    Ok(indicatif::ProgressStyle::with_template(template)?.progress_chars("=> "))
-}
-
 pub(crate) fn check_output_folder(flag: &str, dir: &std::path::Path) -> Result<()> {
     if dir.is_file() {
         anyhow::bail!(
@@ -193,6 +272,11 @@ pub(crate) fn check_output_folder(flag: &str, dir: &std::path::Path) -> Result<(
         );
     }
     check_place(flag, dir, dir)
+}
+
+/// The progress-bar style of the CLI's long jobs, from an indicatif `template`.
+pub(crate) fn bar_style(template: &str) -> Result<indicatif::ProgressStyle> {
+    Ok(indicatif::ProgressStyle::with_template(template)?.progress_chars("=> "))
 }
 
 /// That `dir` (where `path`, given as `flag`, goes) can be made and written: its nearest

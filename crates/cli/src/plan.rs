@@ -244,8 +244,8 @@ pub struct GoalsArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output JSON file (the committed samples are models/goals.json; a file there is
-    /// replaced).
+    /// Output JSON file (the committed samples are models/goals.json; goal samples there
+    /// are replaced, a file of another kind is refused).
     #[arg(long)]
     out: PathBuf,
     /// Draw from the task completions only (not in the paper): in every rollout, the state at
@@ -267,6 +267,7 @@ pub fn goals(args: &GoalsArgs) -> Result<()> {
         "--out",
         &args.out,
         &[("the D_π folder the goals are drawn from", &args.data)],
+        Some(&crate::FileKind::GOALS),
     )?;
     let bank = if args.completions {
         GoalBank::draw_completions(&args.data, args.count, args.seed)
@@ -337,7 +338,8 @@ pub struct PlanArgs {
     /// Seed of the plan.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Write the plan here (JSON; a file already there is replaced).
+    /// Write the plan here (JSON; a plan already there is replaced, a file of another kind
+    /// is refused).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Draw each planned node's (predicted) state into this folder (plan_node_K.png; an earlier
@@ -404,7 +406,12 @@ fn unused_cutoff_settings(
 pub fn plan(args: &PlanArgs) -> Result<()> {
     let tasks = crate::skills::parse_tasks(&args.chain, "--chain")?;
     if let Some(out) = &args.out {
-        crate::check_output_file("--out", out, &args.models.inputs())?;
+        crate::check_output_file(
+            "--out",
+            out,
+            &args.models.inputs(),
+            Some(&crate::FileKind::PLAN),
+        )?;
     }
     if let Some(dir) = &args.frames {
         crate::check_output_folder("--frames", dir)?;
@@ -522,8 +529,8 @@ pub struct ExecuteArgs {
     /// node states: `{"state_names", "planned", "edge_ends", "executions": [{"success",
     /// "tasks_done", "edge_ends", "states"}]}` (`edge_ends[k]`: the step index of edge k's end
     /// state in `states`, whose entry 0 is the start; the top-level one as planned, each
-    /// execution's as executed), to compare where the plan and the executions part. A file
-    /// already there is replaced; the plan itself is refused.
+    /// execution's as executed), to compare where the plan and the executions part. A trace
+    /// already there is replaced; a file of another kind, and the plan itself, are refused.
     #[arg(long)]
     trace: Option<PathBuf>,
     /// Edge timing. 1 (the paper): each edge runs its planned duration, open loop. h > 1: an
@@ -594,7 +601,12 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             model_args.inputs()
         };
         inputs.insert(0, ("the plan being executed", args.plan.clone()));
-        crate::check_output_file("--trace", t, &inputs)?;
+        crate::check_output_file(
+            "--trace",
+            t,
+            &inputs,
+            Some(&crate::FileKind::EXECUTION_TRACE),
+        )?;
     }
     if let Some(dir) = &args.frames {
         crate::check_output_folder("--frames", dir)?;
@@ -802,7 +814,7 @@ pub struct EvalArgs {
     /// How many chains (drawn by --seed), or `all`.
     #[arg(long, default_value = "100")]
     chains: String,
-    /// Chain length (the paper: Chain-4). Keep one length per results file.
+    /// Chain length, 1 to 6 (the paper: Chain-4). Keep one length per results file.
     #[arg(long, default_value_t = 4)]
     length: usize,
     /// Executions per plan.
@@ -829,6 +841,13 @@ pub struct EvalArgs {
 /// Run `belt eval`.
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let d_cutoff = args.planner.checked_d_cutoff()?;
+    if args.methods.split(',').any(|m| m.trim().is_empty()) {
+        bail!(
+            "--methods {:?} has an empty entry (two commas in a row, or a comma at either \
+             end); give method names separated by single commas, e.g. belt-task,cem-task",
+            args.methods
+        );
+    }
     let methods = args
         .methods
         .split(',')
@@ -907,7 +926,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             Method::Lmp | Method::ChainLmp { .. } => None,
         })
         .collect();
-    crate::check_output_file("--out", &args.out, &[] as &[(&str, &Path)])?;
+    args.planner.config().validate()?;
+    // The results file is checked by the evaluation itself (it resumes one of its own).
+    crate::check_output_file("--out", &args.out, &[] as &[(&str, &Path)], None)?;
     let models = args
         .models
         .load(need_tdc, &learned, &args.planner.durations)?;
@@ -915,6 +936,15 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     let chains = select_chains(args.length, count, args.seed);
     if chains.is_empty() {
         bail!("there are no valid chains of length {}", args.length);
+    }
+    if shard.0 >= chains.len() {
+        bail!(
+            "--shard {}: shard k of n takes the chains at positions k, k + n, …, so this one \
+             takes none of the {} chains; give k below {}",
+            args.shard,
+            chains.len(),
+            chains.len()
+        );
     }
     if count.is_some_and(|n| n > chains.len()) {
         eprintln!(

@@ -60,7 +60,7 @@ enum SkillsCommand {
         /// Number of chains.
         #[arg(long, default_value_t = 200)]
         count: usize,
-        /// Chain length.
+        /// Chain length (1 to 6).
         #[arg(long, default_value_t = 4)]
         length: usize,
         /// Seed.

@@ -240,6 +240,7 @@ fn output_paths_are_checked_before_the_work_and_inputs_are_not_written_over() {
     let file = t("a-file");
     std::fs::write(&file, "kept").unwrap();
     let under_file = format!("{file}/plan.json");
+    let slashed = format!("{}/", t("new-folder"));
     let at_root = |args: &[&str]| common::belt_at_root(args);
     // `belt plan`: a bad --out or --frames is named before planning (nothing is printed, no
     // plan is made and lost), and the check leaves nothing behind.
@@ -253,6 +254,7 @@ fn output_paths_are_checked_before_the_work_and_inputs_are_not_written_over() {
         ),
         ("--frames", file.as_str(), "is a file; give a folder"),
         ("--out", "/dev/null", "is not a plain file"),
+        ("--out", slashed.as_str(), "ends in a path separator"),
     ] {
         let out = at_root(&[&plan[..], &[flag, value]].concat());
         let err = String::from_utf8_lossy(&out.stderr);
@@ -321,6 +323,33 @@ fn output_paths_are_checked_before_the_work_and_inputs_are_not_written_over() {
     ];
     let out = at_root(&eval);
     common::succeeded(&out);
+
+    // A file of another kind at an output path is refused before the work and left as it
+    // was; one of the kind the run writes is replaced.
+    let kept = std::fs::read(&results).unwrap();
+    let replays = ["execute", &plan_path, "--replays", "1", "--trace"];
+    for (args, says) in [
+        ([&plan[..], &["--out", &results]].concat(), "is not a plan"),
+        (
+            [&replays[..], &[&results]].concat(),
+            "is not an execution trace",
+        ),
+        (
+            [&trace[..], &[&plan_path]].concat(),
+            "is not a policy trace",
+        ),
+    ] {
+        let out = at_root(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.code() == Some(1) && err.contains(says) && out.stdout.is_empty(),
+            "{args:?}: {err}"
+        );
+    }
+    assert_eq!(std::fs::read(&results).unwrap(), kept);
+    let out = at_root(&[&plan[..], &["--seed", "1", "--out", &plan_path]].concat());
+    common::succeeded(&out);
+
     let report_dir = t("report");
     std::fs::create_dir(&report_dir).unwrap();
     let named = format!("{report_dir}/report.json");

@@ -283,6 +283,10 @@ fn a_task_model_plan_is_written_executed_and_reported() {
         &|v| v["problem"]["tasks"] = serde_json::json!([]),
         "no tasks",
     );
+    refused(
+        &|v| v["problem"]["pose"]["ee_pos"][0] = serde_json::json!(1e9),
+        "its start pose is invalid: start pose ee_pos.x = 1000000000 is outside",
+    );
     let out = belt(&["execute", p, "--replays", "1", "--hold", "1000000"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(
@@ -396,7 +400,7 @@ fn bad_planning_input_is_a_clear_error() {
     let below = policy.join("new/plan.json");
     let below = below.to_str().unwrap().to_string();
     let (policy, policy_json) = (policy.to_str().unwrap(), policy_json.to_str().unwrap());
-    let cases: [(&[&str], &str); 23] = [
+    let cases: [(&[&str], &str); 26] = [
         (
             &[
                 "plan",
@@ -477,6 +481,19 @@ fn bad_planning_input_is_a_clear_error() {
             "belt-sim|belt-task",
         ),
         (&["eval", "--shard", "2/2", "--out", r], "0 <= k < n"),
+        (
+            &["eval", "--chains", "2", "--shard", "5/10", "--out", r],
+            "--shard 5/10: shard k of n takes the chains at positions k, k + n, …, so this one \
+             takes none of the 2 chains; give k below 2",
+        ),
+        (
+            &["eval", "--methods", "belt-task,", "--out", r],
+            "--methods \"belt-task,\" has an empty entry",
+        ),
+        (
+            &["eval", "--durations", "0", "--out", r],
+            "edge duration 0 is not allowed",
+        ),
         (
             &["eval", "--chains", "0", "--out", r],
             "--chains 0 runs nothing",
@@ -562,6 +579,18 @@ fn bad_planning_input_is_a_clear_error() {
         let err = stderr(&out);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+    assert!(
+        !std::path::Path::new(r).exists(),
+        "a refused eval left its results file"
+    );
+    // A --data that takes one folder refuses a list (clap's exit code 2).
+    let out = belt(&["train", "task-model", "--data", "a,b", "--out", r]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = stderr(&out);
+    assert!(
+        err.contains("this --data takes one folder, not a list"),
+        "{err}"
+    );
     // A start that does not parse is refused with the flag's usage (clap's exit code 2).
     let out = belt(&["plan", "--chain", "open_drawer", "--start", "drawer=ajar"]);
     assert_eq!(out.status.code(), Some(2));

@@ -622,7 +622,41 @@ pub fn read_records_noting(paths: &[impl AsRef<Path>]) -> Result<(Vec<EvalRecord
         out.extend(records);
     }
     notes.extend(across);
+    notes.extend(conflicting_repeats(&out));
     Ok((out, notes))
+}
+
+/// A note on the (method, chain) pairs that have more than one record with different
+/// outcomes (merged shards that overlap give the same ones; records of another run, or
+/// a file edited by hand, need not), of which the report takes the last.
+fn conflicting_repeats(records: &[EvalRecord]) -> Option<String> {
+    type Outcome = (bool, Option<bool>, Option<usize>, usize, usize, Option<u64>);
+    let outcome = |r: &EvalRecord| -> Outcome {
+        (
+            r.applicable,
+            r.solution_found,
+            r.tasks_done,
+            r.replays,
+            r.successes,
+            r.cost,
+        )
+    };
+    let mut first: BTreeMap<(&str, usize), Outcome> = BTreeMap::new();
+    let mut conflicting = BTreeSet::new();
+    for r in records {
+        let key = (r.method.as_str(), r.chain_index);
+        let o = outcome(r);
+        if *first.entry(key).or_insert(o) != o {
+            conflicting.insert(key);
+        }
+    }
+    let (method, chain) = *conflicting.first()?;
+    Some(format!(
+        "{} (method, chain) pairs have records with different outcomes (the first: {method} on \
+         chain {chain}); the report takes the last record of each, and the same run gives one \
+         outcome per pair: these records may come from different runs",
+        conflicting.len()
+    ))
 }
 
 /// What the records read so far say about the run that made them: the policy and the
@@ -1042,6 +1076,8 @@ pub fn run_eval(
             accepted: "k/n with 0 <= k < n",
         });
     }
+    // Bad settings are named before the results file is made or compared with them.
+    cfg.planner.validate()?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
             path: dir.to_path_buf(),

@@ -754,7 +754,7 @@ pub struct PlanOutput {
 impl PlanOutput {
     /// Checks what a plan read from a file must hold for an execution to mean anything, and
     /// says what does not: a chain its start admits (non-empty, every task able to run in
-    /// turn), valid planner settings, edges of 1 to [`belt_core::MAX_DURATION`] steps with
+    /// turn), a start pose in range, valid planner settings, edges of 1 to [`belt_core::MAX_DURATION`] steps with
     /// goals of the layout's size, a solved plan with edges, its predicted states (one per
     /// node of the path, each of the layout's size) and at most the chain's tasks done.
     pub fn check(&self) -> std::result::Result<(), String> {
@@ -769,6 +769,10 @@ impl PlanOutput {
                 self.problem.start
             ));
         }
+        self.problem
+            .pose
+            .validate()
+            .map_err(|e| format!("its start pose is invalid: {e}"))?;
         self.settings
             .planner
             .validate()

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use belt_core::{PlannerConfig, SelectorKind, SuccessDetector};
 use belt_eval::baselines::{CemConfig, CemRefit, cem, scripted_goals};
 use belt_eval::evaluate::{
-    EvalConfig, Method, read_records, read_records_noting, run_eval, select_chains,
+    EvalConfig, EvalRecord, Method, read_records, read_records_noting, run_eval, select_chains,
 };
 use belt_eval::layout::layout_info;
 use belt_eval::planning::{
@@ -672,6 +672,22 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     let (_, notes) = read_records_noting(&[&a, &torn_file]).unwrap();
     assert!(
         notes.len() == 1 && notes[0].contains("partly written last line"),
+        "{notes:?}"
+    );
+    // Overlapping shards repeat records with the same outcomes, silently; a repeated pair
+    // whose outcome differs is noted.
+    let (_, notes) = read_records_noting(&[&a, &b, &a]).unwrap();
+    assert!(notes.is_empty(), "{notes:?}");
+    let r: EvalRecord = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    let mut other = r.clone();
+    other.successes = (r.successes + 1) % (r.replays + 1);
+    let changed = dir.path().join("changed.jsonl");
+    std::fs::write(&changed, serde_json::to_string(&other).unwrap() + "\n").unwrap();
+    let (_, notes) = read_records_noting(&[&out, &changed]).unwrap();
+    assert!(
+        notes.len() == 1
+            && notes[0].contains("1 (method, chain) pairs have records with different outcomes")
+            && notes[0].contains(&format!("{} on chain {}", r.method, r.chain_index)),
         "{notes:?}"
     );
     let reseeded = dir.path().join("reseeded.jsonl");
