@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The measurements of the planning and execution options that are not in the paper
-# (docs/results.md, top section): BELT-task with progress-first selection, 100 aim draws and
+# (docs/results.md, "Second session of 2026-12-17: aimed goals and replanning"): BELT-task with progress-first selection, 100 aim draws and
 # composed tasks, each edge aimed at the next task held up to 16x its duration, with and
 # without replanning (at most 4 replans per execution); Chain-4 and Chain-2, 100 chains,
 # seed 1, committed models; then one report per length. Reruns skip what is done.

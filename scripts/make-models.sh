@@ -22,8 +22,9 @@
 # PLAY_ARGS=... extra `belt play` flags (e.g. "--reach-probability 0.2 --pause-probability 0.1",
 # the mix of the models before 2026-12-15).
 #
-# Each model goes into models/ as soon as it is trained (the GCBC first: D_pi is its rollouts),
-# so an interrupted run leaves new and old models side by side until it is rerun to the end;
+# The GCBC goes into models/ as soon as it is trained (D_pi is its rollouts), the goal samples
+# when drawn, and the other models together at the end, so an interrupted run can leave new
+# and old models side by side until it is rerun to the end;
 # `belt plan` / `belt eval` refuse a task model whose D_pi came from another policy.
 #
 # WORK=dir puts the data and training runs there instead of out/, and MODELS=dir installs the

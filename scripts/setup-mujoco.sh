@@ -4,7 +4,8 @@
 # mujoco-rs =7.0.0 mirrors the struct layouts of MuJoCo 3.17.0 exactly, so we take the
 # `libmujoco.so.3.17.0` that the official PyPI wheel `mujoco==3.17.0` ships (needs glibc >= 2.28)
 # and place it in third_party/mujoco/lib/ (git-ignored). .cargo/config.toml points
-# MUJOCO_DYNAMIC_LINK_DIR there and bakes an rpath into every binary, so nothing needs
+# BELT_MUJOCO_LIB_DIR there (and MUJOCO_DYNAMIC_LINK_DIR at the linker-script forwarder in
+# crates/playground/link), and the build bakes an rpath into every binary, so nothing needs
 # LD_LIBRARY_PATH afterwards.
 #
 # Idempotent: does nothing when the library is already in place. Only needs PyPI.
