@@ -142,9 +142,7 @@ pub(crate) fn data_folder(s: &str) -> std::result::Result<std::path::PathBuf, St
 pub(crate) fn one_folder(s: &str) -> std::result::Result<std::path::PathBuf, String> {
     if s.contains(',') && !std::path::Path::new(s).exists() {
         return Err(
-            "this --data takes one folder, not a list: give one D_π rollouts folder \
-                    (from `belt rollouts`)"
-                .into(),
+            "this --data takes one folder, not a comma-separated list: give one folder".into(),
         );
     }
     Ok(s.into())
@@ -192,27 +190,34 @@ impl FileKind {
         fields: &["state_names", "action_names", "trials"],
     };
 
-    /// Whether the file at `path` is empty or one of these.
-    fn holds_one(&self, path: &std::path::Path) -> bool {
-        let Ok(bytes) = std::fs::read(path) else {
-            return false;
-        };
-        if bytes.iter().all(u8::is_ascii_whitespace) {
-            return true;
+    /// Whether the file at `path` is empty or one of these: a JSON object with the fields
+    /// (its values are skipped, not built). A file that does not begin as a JSON object is
+    /// not read further.
+    fn holds_one(&self, path: &std::path::Path) -> Result<bool> {
+        use std::io::Read;
+        let read_err = |e: std::io::Error| anyhow::anyhow!("reading {}: {e}", path.display());
+        let mut file = std::fs::File::open(path).map_err(read_err)?;
+        let mut head = [0u8; 4096];
+        let n = file.read(&mut head).map_err(read_err)?;
+        match head[..n].iter().find(|b| !b.is_ascii_whitespace()) {
+            None if n < head.len() => return Ok(true),
+            Some(b'{') | None => {}
+            Some(_) => return Ok(false),
         }
-        serde_json::from_slice::<serde_json::Value>(&bytes)
-            .ok()
-            .and_then(|v| {
-                let o = v.as_object()?;
-                Some(self.fields.iter().all(|f| o.contains_key(*f)))
-            })
-            .unwrap_or(false)
+        let mut bytes = head[..n].to_vec();
+        file.read_to_end(&mut bytes).map_err(read_err)?;
+        if bytes.iter().all(u8::is_ascii_whitespace) {
+            return Ok(true);
+        }
+        type Fields = std::collections::HashMap<String, serde::de::IgnoredAny>;
+        Ok(serde_json::from_slice::<Fields>(&bytes)
+            .is_ok_and(|o| self.fields.iter().all(|f| o.contains_key(*f))))
     }
 }
 
 /// Checks, before a run's work, that the file `path` given as `flag` is none of the run's
 /// `inputs` ([`refuse_writing_over_inputs`]) and can be written where [`write_output`] will
-/// write it: the path does not end in a separator, no folder or special file stands in its
+/// write it: the path does not end in a separator, `.` or `..`, no folder or special file stands in its
 /// place, none of its folders is a file, and the nearest of them that exists takes new
 /// entries; and that a file already there is empty or of the `kind` the run writes (`None`:
 /// the command checks that itself). The check leaves nothing behind. A bad place is named
@@ -231,10 +236,14 @@ pub(crate) fn check_output_file(
         );
     }
     let text = path.as_os_str().to_string_lossy();
-    if text.ends_with(std::path::is_separator) {
+    let last = text
+        .rsplit(std::path::is_separator)
+        .next()
+        .unwrap_or_default();
+    if last.is_empty() || last == "." || last == ".." {
         anyhow::bail!(
-            "{flag} {} ends in a path separator, which names a folder; give the path of a \
-             file (new or existing)",
+            "{flag} {} ends in a path separator, `.` or `..`, which name a folder; give the \
+             path of a file (new or existing)",
             path.display()
         );
     }
@@ -248,7 +257,7 @@ pub(crate) fn check_output_file(
         );
     }
     if let Some(kind) = kind.filter(|_| path.is_file()) {
-        if !kind.holds_one(path) {
+        if !kind.holds_one(path)? {
             anyhow::bail!(
                 "{flag} {} already holds a file that is not {}, which this run would \
                  replace; give another path, or remove the file first",

@@ -235,8 +235,8 @@ impl PlannerArgs {
 /// Arguments of `belt goals`.
 #[derive(Debug, Args)]
 pub struct GoalsArgs {
-    /// D_π folder (from `belt rollouts`), or a play folder.
-    #[arg(long, default_value = "out/rollouts")]
+    /// D_π folder (from `belt rollouts`), or a play folder (one folder).
+    #[arg(long, default_value = "out/rollouts", value_parser = crate::one_folder)]
     data: PathBuf,
     /// Number of goal samples (at most 1,000,000).
     #[arg(long, default_value_t = 2500)]

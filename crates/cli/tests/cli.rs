@@ -241,6 +241,7 @@ fn output_paths_are_checked_before_the_work_and_inputs_are_not_written_over() {
     std::fs::write(&file, "kept").unwrap();
     let under_file = format!("{file}/plan.json");
     let slashed = format!("{}/", t("new-folder"));
+    let dotted = format!("{}/.", t("new-folder"));
     let at_root = |args: &[&str]| common::belt_at_root(args);
     // `belt plan`: a bad --out or --frames is named before planning (nothing is printed, no
     // plan is made and lost), and the check leaves nothing behind.
@@ -254,7 +255,16 @@ fn output_paths_are_checked_before_the_work_and_inputs_are_not_written_over() {
         ),
         ("--frames", file.as_str(), "is a file; give a folder"),
         ("--out", "/dev/null", "is not a plain file"),
-        ("--out", slashed.as_str(), "ends in a path separator"),
+        (
+            "--out",
+            slashed.as_str(),
+            "ends in a path separator, `.` or `..`",
+        ),
+        (
+            "--out",
+            dotted.as_str(),
+            "ends in a path separator, `.` or `..`",
+        ),
     ] {
         let out = at_root(&[&plan[..], &[flag, value]].concat());
         let err = String::from_utf8_lossy(&out.stderr);

@@ -584,13 +584,15 @@ fn bad_planning_input_is_a_clear_error() {
         "a refused eval left its results file"
     );
     // A --data that takes one folder refuses a list (clap's exit code 2).
-    let out = belt(&["train", "task-model", "--data", "a,b", "--out", r]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = stderr(&out);
-    assert!(
-        err.contains("this --data takes one folder, not a list"),
-        "{err}"
-    );
+    for cmd in [&["train", "task-model"][..], &["goals"]] {
+        let out = belt(&[cmd, &["--data", "a,b", "--out", r]].concat());
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}");
+        let err = stderr(&out);
+        assert!(
+            err.contains("this --data takes one folder, not a comma-separated list"),
+            "{cmd:?}: {err}"
+        );
+    }
     // A start that does not parse is refused with the flag's usage (clap's exit code 2).
     let out = belt(&["plan", "--chain", "open_drawer", "--start", "drawer=ajar"]);
     assert_eq!(out.status.code(), Some(2));

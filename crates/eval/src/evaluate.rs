@@ -641,19 +641,19 @@ fn conflicting_repeats(records: &[EvalRecord]) -> Option<String> {
             r.cost,
         )
     };
-    let mut first: BTreeMap<(&str, usize), Outcome> = BTreeMap::new();
+    let mut first: BTreeMap<(&str, usize, usize), Outcome> = BTreeMap::new();
     let mut conflicting = BTreeSet::new();
     for r in records {
-        let key = (r.method.as_str(), r.chain_index);
+        let key = (r.method.as_str(), r.length, r.chain_index);
         let o = outcome(r);
         if *first.entry(key).or_insert(o) != o {
             conflicting.insert(key);
         }
     }
-    let (method, chain) = *conflicting.first()?;
+    let (method, length, chain) = *conflicting.first()?;
     Some(format!(
         "{} (method, chain) pairs have records with different outcomes (the first: {method} on \
-         chain {chain}); the report takes the last record of each, and the same run gives one \
+         Chain-{length} chain {chain}); the report takes the last record of each, and the same run gives one \
          outcome per pair: these records may come from different runs",
         conflicting.len()
     ))

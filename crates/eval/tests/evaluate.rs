@@ -513,6 +513,16 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     ];
     let cfg = small_eval(2);
     let chains = select_chains(4, Some(3), 4);
+    // Bad planner settings are refused before the results file is made (or a lock taken).
+    let mut bad = cfg.clone();
+    bad.planner.durations = vec![32, 0];
+    let e = run_eval(&methods, &chains, (0, 1), &m, &bad, &out, &|_| {}).unwrap_err();
+    assert!(
+        e.to_string().contains("edge duration 0 is not allowed"),
+        "{e}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "a refused run left {left:?}");
     // First run: two of the three chains, then a kill in the middle of writing a line.
     run_eval(&methods, &chains[..2], (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
     let first = std::fs::read_to_string(&out).unwrap();
@@ -687,7 +697,10 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     assert!(
         notes.len() == 1
             && notes[0].contains("1 (method, chain) pairs have records with different outcomes")
-            && notes[0].contains(&format!("{} on chain {}", r.method, r.chain_index)),
+            && notes[0].contains(&format!(
+                "{} on Chain-{} chain {}",
+                r.method, r.length, r.chain_index
+            )),
         "{notes:?}"
     );
     let reseeded = dir.path().join("reseeded.jsonl");

@@ -216,22 +216,32 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
 /// - refuses a folder holding what a training run does not write there (its `losses.csv`,
 ///   `checkpoints/` and the final model's folder `model`), e.g. a trained model, play data or
 ///   rollouts given as `--out`: the run would replace their `losses.csv` and mix its files
-///   with theirs (names beginning with `.` are not counted);
+///   with theirs (names beginning with `.`, and the model folder's `.tmp` that a run killed
+///   while writing it leaves, are not counted);
 /// - refuses a final-model folder `out_dir/model` that already holds files (a finished run's
 ///   model whose checkpoints are gone, or a model copied there), which the run would
 ///   otherwise replace without a word.
 pub fn refuse_fresh_start_over(out_dir: &Path, model: &str, what: &'static str) -> Result<()> {
+    // The final model's folder as it is written, left by a run killed while writing it.
+    let model_tmp = format!("{model}.tmp");
     let own = [
         crate::train::LOSSES_CSV,
         crate::train::CHECKPOINTS_DIR,
         model,
+        &model_tmp,
     ];
-    let mut foreign: Vec<String> = std::fs::read_dir(out_dir)
-        .map_err(io_err(out_dir))?
-        .filter_map(|e| e.ok())
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| !n.starts_with('.') && !own.contains(&n.as_str()))
-        .collect();
+    let mut foreign = Vec::new();
+    for entry in std::fs::read_dir(out_dir).map_err(io_err(out_dir))? {
+        let name = entry.map_err(io_err(out_dir))?.file_name();
+        let name = name.to_string_lossy().into_owned();
+        if !name.starts_with('.') && !own.contains(&name.as_str()) {
+            foreign.push(name);
+        }
+    }
+    let refuse = |reason: String| LearnError::OutFolder {
+        dir: out_dir.to_path_buf(),
+        reason,
+    };
     if !foreign.is_empty() {
         foreign.sort();
         let shown = foreign.len().min(4);
@@ -239,18 +249,17 @@ pub fn refuse_fresh_start_over(out_dir: &Path, model: &str, what: &'static str) 
         if foreign.len() > shown {
             found.push_str(&format!(" and {} more", foreign.len() - shown));
         }
-        return Err(LearnError::Config(format!(
-            "--out {} holds {found}, which a {what} training run does not write (it writes \
-             {}, {}/ and {model}/ there): training there would replace or mix with what it \
-             holds; give a new or empty folder",
-            out_dir.display(),
+        return Err(refuse(format!(
+            "it holds {found}, which training the {what} does not write (it writes {}, {}/ \
+             and {model}/ there), and there are no checkpoints to resume: training there \
+             would replace or mix with what it holds; give a new or empty folder",
             crate::train::LOSSES_CSV,
             crate::train::CHECKPOINTS_DIR,
         )));
     }
     let dir = out_dir.join(model);
     if dir.is_file() {
-        return Err(LearnError::Config(format!(
+        return Err(refuse(format!(
             "{} is a file where the trained {what} would go; give another --out",
             dir.display()
         )));

@@ -187,6 +187,15 @@ pub enum LearnError {
         /// What the folder holds ("policy", "TDC", ...).
         what: &'static str,
     },
+    /// A run's `--out` folder cannot take its files: it holds what a training run does not
+    /// write there, or a file stands where its model would go.
+    #[error("--out {}: {reason}", dir.display())]
+    OutFolder {
+        /// The `--out` folder.
+        dir: PathBuf,
+        /// What is there and what is accepted.
+        reason: String,
+    },
     /// A safetensors file is truncated, corrupt or lacks a tensor.
     #[error(
         "corrupt or incomplete checkpoint file {path}: {reason} (in a training run's \

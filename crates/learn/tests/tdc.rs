@@ -185,7 +185,10 @@ fn resumed_run_equals_uninterrupted_run() {
     let e = train_tdc(&c, &[d.as_path()], &model, |_| ControlFlow::Continue(())).unwrap_err();
     let msg = e.to_string();
     assert!(
-        msg.contains("holds tdc.json, tdc.safetensors, which a TDC training run does not write"),
+        matches!(&e, LearnError::OutFolder { .. })
+            && msg.contains(
+                "it holds tdc.json, tdc.safetensors, which training the TDC does not write"
+            ),
         "{msg}"
     );
     assert!(msg.contains("give a new or empty folder"), "{msg}");
