@@ -276,9 +276,17 @@ pub fn goals(args: &GoalsArgs) -> Result<()> {
     }
     .with_context(|| format!("drawing goal samples from {}", args.data.display()))?;
     bank.save(&args.out)?;
+    // Samples are drawn with replacement: how many states are distinct says how much of the
+    // bank repeats (a source of few rows repeats most of a large count).
+    let distinct: std::collections::HashSet<Vec<u32>> = bank
+        .goals
+        .iter()
+        .map(|g| g.iter().map(|x| x.to_bits()).collect())
+        .collect();
     println!(
-        "{} goal samples from {} -> {}",
+        "{} goal samples ({} distinct states) from {} -> {}",
         bank.goals.len(),
+        distinct.len(),
         args.data.display(),
         args.out.display()
     );

@@ -383,6 +383,20 @@ fn training_refuses_repeated_data_its_own_inputs_and_another_kinds_folder() {
     let play = t("play");
     let out = belt(&["play", "--minutes", "0.2", "--seed", "1", "--out", &play]);
     common::succeeded(&out);
+    // Goal samples say how many distinct states they hold: 1,000 drawn from 360 rows repeat.
+    let goals = t("goals.json");
+    let out = belt(&["goals", "--data", &play, "--count", "1000", "--out", &goals]);
+    common::succeeded(&out);
+    let said = String::from_utf8_lossy(&out.stdout);
+    let distinct: usize = said
+        .split_once("goal samples (")
+        .and_then(|(_, rest)| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no distinct count in {said}"));
+    assert!(
+        said.starts_with("1000 goal samples") && (100..=360).contains(&distinct),
+        "{said}"
+    );
     let twice = format!("{play},{}/../play", t("play"));
     for what in ["policy", "action-model", "tdc"] {
         let err = fails(&[
