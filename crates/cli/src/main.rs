@@ -217,11 +217,11 @@ impl FileKind {
 
 /// Checks, before a run's work, that the file `path` given as `flag` is none of the run's
 /// `inputs` ([`refuse_writing_over_inputs`]) and can be written where [`write_output`] will
-/// write it: the path does not end in a separator, `.` or `..`, no folder or special file stands in its
-/// place, none of its folders is a file, and the nearest of them that exists takes new
-/// entries; and that a file already there is empty or of the `kind` the run writes (`None`:
-/// the command checks that itself). The check leaves nothing behind. A bad place is named
-/// now, rather than after the work, which would then be lost.
+/// write it: the path does not end in a separator, `.` or `..`, no folder or special file
+/// stands in its place, none of its folders is a file, and the nearest of them that exists
+/// takes new entries; and that a file already there is empty or of the `kind` the run writes
+/// (`None`: the command checks that itself). The check leaves nothing behind. A bad place is
+/// named now, rather than after the work, which would then be lost.
 pub(crate) fn check_output_file(
     flag: &str,
     path: &std::path::Path,

@@ -934,8 +934,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             Method::Lmp | Method::ChainLmp { .. } => None,
         })
         .collect();
-    args.planner.config().validate()?;
-    // The results file is checked by the evaluation itself (it resumes one of its own).
+    // The results file (and the planner settings) are checked by the evaluation itself.
     crate::check_output_file("--out", &args.out, &[] as &[(&str, &Path)], None)?;
     let models = args
         .models

@@ -653,8 +653,8 @@ fn conflicting_repeats(records: &[EvalRecord]) -> Option<String> {
     let (method, length, chain) = *conflicting.first()?;
     Some(format!(
         "{} (method, chain) pairs have records with different outcomes (the first: {method} on \
-         Chain-{length} chain {chain}); the report takes the last record of each, and the same run gives one \
-         outcome per pair: these records may come from different runs",
+         Chain-{length} chain {chain}); the report takes the last record of each, and the same \
+         run gives one outcome per pair: these records may come from different runs",
         conflicting.len()
     ))
 }

@@ -754,8 +754,8 @@ pub struct PlanOutput {
 impl PlanOutput {
     /// Checks what a plan read from a file must hold for an execution to mean anything, and
     /// says what does not: a chain its start admits (non-empty, every task able to run in
-    /// turn), a start pose in range, valid planner settings, edges of 1 to [`belt_core::MAX_DURATION`] steps with
-    /// goals of the layout's size, a solved plan with edges, its predicted states (one per
+    /// turn), a start pose in range, valid planner settings, edges of 1 to
+    /// [`belt_core::MAX_DURATION`] steps with goals of the layout's size, a solved plan with edges, its predicted states (one per
     /// node of the path, each of the layout's size) and at most the chain's tasks done.
     pub fn check(&self) -> std::result::Result<(), String> {
         let tasks = &self.problem.tasks;

@@ -68,18 +68,10 @@ pub(crate) use belt_learn::checkpoint::differing_fields;
 /// files there are most likely a finished run's output, which the job would overwrite (a long
 /// recording lost to a rerun of its command).
 fn refuse_finished_output(out_dir: &Path) -> Result<()> {
-    let Ok(entries) = std::fs::read_dir(out_dir) else {
+    let found = belt_learn::checkpoint::entries_besides(out_dir, &[PARTIAL_DIR, REMOVING_DIR]);
+    let Some(found) = found.ok().filter(|f| !f.is_empty()) else {
         return Ok(());
     };
-    let mut found: Vec<String> = entries
-        .filter_map(|e| e.ok())
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|name| name != PARTIAL_DIR && name != REMOVING_DIR)
-        .collect();
-    if found.is_empty() {
-        return Ok(());
-    }
-    found.sort();
     Err(EvalError::OutputExists {
         dir: out_dir.to_path_buf(),
         found: found.join(", "),

@@ -211,6 +211,20 @@ pub fn configure_sampling(dir: &Path, sampling: Sampling) -> Result<CheckpointCo
     Ok(cfg)
 }
 
+/// The names of the entries in the folder `dir` other than `own`, sorted: what a job that
+/// writes only `own` there would mix with or overwrite.
+pub fn entries_besides(dir: &Path, own: &[&str]) -> std::io::Result<Vec<String>> {
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(dir)? {
+        let name = entry?.file_name().to_string_lossy().into_owned();
+        if !own.contains(&name.as_str()) {
+            names.push(name);
+        }
+    }
+    names.sort();
+    Ok(names)
+}
+
 /// For a run starting afresh in `out_dir` (no checkpoints there to resume), before it writes
 /// anything:
 /// - refuses a folder holding what a training run does not write there (its `losses.csv`,
@@ -230,20 +244,13 @@ pub fn refuse_fresh_start_over(out_dir: &Path, model: &str, what: &'static str) 
         model,
         &model_tmp,
     ];
-    let mut foreign = Vec::new();
-    for entry in std::fs::read_dir(out_dir).map_err(io_err(out_dir))? {
-        let name = entry.map_err(io_err(out_dir))?.file_name();
-        let name = name.to_string_lossy().into_owned();
-        if !name.starts_with('.') && !own.contains(&name.as_str()) {
-            foreign.push(name);
-        }
-    }
+    let mut foreign = entries_besides(out_dir, &own).map_err(io_err(out_dir))?;
+    foreign.retain(|name| !name.starts_with('.'));
     let refuse = |reason: String| LearnError::OutFolder {
         dir: out_dir.to_path_buf(),
         reason,
     };
     if !foreign.is_empty() {
-        foreign.sort();
         let shown = foreign.len().min(4);
         let mut found = foreign[..shown].join(", ");
         if foreign.len() > shown {
