@@ -688,9 +688,16 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     // whose outcome differs is noted.
     let (_, notes) = read_records_noting(&[&a, &b, &a]).unwrap();
     assert!(notes.is_empty(), "{notes:?}");
-    let r: EvalRecord = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    // A record that ran executions (a plan BELT did not find has none, and no other count
+    // of successes), whichever line it is on: records are written in the order they end.
+    let r: EvalRecord = text
+        .lines()
+        .map(|l| serde_json::from_str::<EvalRecord>(l).unwrap())
+        .find(|r| r.replays > 0)
+        .expect("chain-lmp's records run their executions");
     let mut other = r.clone();
     other.successes = (r.successes + 1) % (r.replays + 1);
+    assert_ne!(other.successes, r.successes);
     let changed = dir.path().join("changed.jsonl");
     std::fs::write(&changed, serde_json::to_string(&other).unwrap() + "\n").unwrap();
     let (_, notes) = read_records_noting(&[&out, &changed]).unwrap();
