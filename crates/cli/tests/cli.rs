@@ -139,27 +139,24 @@ fn an_error_that_quotes_its_cause_is_not_followed_by_it_again() {
 
 #[test]
 fn a_missing_data_folder_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let never = tmp.path().join("never-written");
+    let never = never.to_str().unwrap();
     let out = belt(&[
         "train",
         "tdc",
         "--data",
         "/nonexistent/play",
         "--out",
-        "/tmp/belt-never-written",
+        never,
     ]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("/nonexistent/play"), "{err}");
+    assert!(!tmp.path().join("never-written").exists());
     // An empty name in the list is named as such, with what is accepted.
     for list in ["a,,b", "a,", ",a"] {
-        let out = belt(&[
-            "train",
-            "tdc",
-            "--data",
-            list,
-            "--out",
-            "/tmp/belt-never-written",
-        ]);
+        let out = belt(&["train", "tdc", "--data", list, "--out", never]);
         assert_eq!(out.status.code(), Some(2), "{list}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(

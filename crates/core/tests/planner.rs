@@ -226,7 +226,8 @@ fn stop_conditions() {
 
     let cfg = PlannerConfig {
         samples: 0,
-        time_budget: Some(std::time::Duration::from_millis(20)),
+        // Long enough that a test thread paused by others on a busy machine still plans.
+        time_budget: Some(std::time::Duration::from_millis(200)),
         ..PlannerConfig::default()
     };
     let mut belt = Belt::new(cfg, LineSampler, LineProp, Uniform::new(), Reach(1e9)).unwrap();

@@ -767,12 +767,16 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         "{notes:?}"
     );
     let inflated = dir.path().join("inflated.jsonl");
-    // (A chain-lmp record: it always ran its 2 executions. Lines are in the order the
-    // pairs finished, which varies.)
+    // (A chain-lmp record that ran its 2 executions: its skills can fail to reach a state
+    // that completes a task, and then it runs none. Lines are in the order the pairs
+    // finished, which varies.)
     let line = text
         .lines()
-        .find(|l| l.contains("\"method\":\"chain-lmp\""))
-        .unwrap();
+        .find(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["method"] == "chain-lmp" && v["replays"] == 2
+        })
+        .expect("a chain-lmp record with 2 executions");
     let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
     v["successes"] = 50.into();
     std::fs::write(&inflated, format!("{v}\n")).unwrap();
@@ -781,14 +785,15 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
     // A record's chain is the one its index names in Chain-k, and the index is within it.
     let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
     let index = v["chain_index"].as_u64().unwrap() as usize;
-    let other = &symbolic::chains(v["length"].as_u64().unwrap() as usize)[index + 1];
-    let other_name: Vec<_> = other.tasks.iter().map(|t| t.name()).collect();
-    v["chain_index"] = (index + 1).into();
+    let all = symbolic::chains(v["length"].as_u64().unwrap() as usize);
+    let next = (index + 1) % all.len();
+    let other_name: Vec<_> = all[next].tasks.iter().map(|t| t.name()).collect();
+    v["chain_index"] = next.into();
     std::fs::write(&inflated, format!("{v}\n")).unwrap();
     let e = read_records(&[&inflated]).unwrap_err().to_string();
     let named = format!(
         "line 1: chain index {} of Chain-{} is {}, not {}",
-        index + 1,
+        next,
         v["length"],
         other_name.join(","),
         v["chain"].as_str().unwrap()
