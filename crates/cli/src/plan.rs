@@ -32,18 +32,18 @@ pub struct ModelArgs {
     /// rollouts is shipped.
     #[arg(long)]
     policy: Option<PathBuf>,
-    /// Temporal distance classifier folder (TDC-cutoff selector).
-    #[arg(long, default_value = "models/tdc")]
-    tdc: PathBuf,
-    /// Goal samples (from `belt goals`).
-    #[arg(long, default_value = "models/goals.json")]
-    goals: PathBuf,
-    /// Task model folder (`--model task`, cem-task).
-    #[arg(long, default_value = "models/task-model")]
-    task_model: PathBuf,
-    /// Action model folder (`--model action`).
-    #[arg(long, default_value = "models/action-model")]
-    action_model: PathBuf,
+    /// Temporal distance classifier folder (TDC-cutoff selector) [default: models/tdc].
+    #[arg(long)]
+    tdc: Option<PathBuf>,
+    /// Goal samples (from `belt goals`) [default: models/goals.json].
+    #[arg(long)]
+    goals: Option<PathBuf>,
+    /// Task model folder (`--model task`, cem-task) [default: models/task-model].
+    #[arg(long)]
+    task_model: Option<PathBuf>,
+    /// Action model folder (`--model action`) [default: models/action-model].
+    #[arg(long)]
+    action_model: Option<PathBuf>,
 }
 
 /// The default model paths are relative to the repository root: a run from elsewhere (no
@@ -72,11 +72,65 @@ impl ModelArgs {
     fn inputs(&self) -> Vec<(&'static str, PathBuf)> {
         vec![
             self.policy_input(),
-            ("the TDC folder", self.tdc.clone()),
-            ("the goal samples", self.goals.clone()),
-            ("the task model folder", self.task_model.clone()),
-            ("the action model folder", self.action_model.clone()),
+            ("the TDC folder", self.tdc_dir()),
+            ("the goal samples", self.goals_file()),
+            ("the task model folder", self.task_model_dir()),
+            ("the action model folder", self.action_model_dir()),
         ]
+    }
+
+    fn tdc_dir(&self) -> PathBuf {
+        self.tdc.clone().unwrap_or_else(|| "models/tdc".into())
+    }
+
+    fn goals_file(&self) -> PathBuf {
+        self.goals
+            .clone()
+            .unwrap_or_else(|| "models/goals.json".into())
+    }
+
+    fn task_model_dir(&self) -> PathBuf {
+        self.task_model
+            .clone()
+            .unwrap_or_else(|| "models/task-model".into())
+    }
+
+    fn action_model_dir(&self) -> PathBuf {
+        self.action_model
+            .clone()
+            .unwrap_or_else(|| "models/action-model".into())
+    }
+
+    /// Notes each model flag given (not left to its default) that the run does not read,
+    /// saying why (`why` of the flag): it reads the TDC only if `tdc`, the goal samples only
+    /// if `goals`, and the learned models of `kinds`. A user who names a model the run does
+    /// not use is told so, not left to think it planned with it.
+    fn note_unused(
+        &self,
+        tdc: bool,
+        goals: bool,
+        kinds: &[ModelKind],
+        why: impl Fn(&str) -> &'static str,
+    ) {
+        let flags = [
+            ("--tdc", &self.tdc, tdc),
+            ("--goals", &self.goals, goals),
+            (
+                "--task-model",
+                &self.task_model,
+                kinds.contains(&ModelKind::Task),
+            ),
+            (
+                "--action-model",
+                &self.action_model,
+                kinds.contains(&ModelKind::Action),
+            ),
+        ];
+        for (flag, path, used) in flags {
+            if let (Some(path), false) = (path, used) {
+                eprintln!("note: {flag} {} is not read: {}", path.display(), why(flag));
+            }
+        }
     }
 
     /// The policy folder as one of [`ModelArgs::inputs`].
@@ -111,13 +165,26 @@ impl ModelArgs {
         let need_action = kinds.contains(&ModelKind::Action);
         let layout = layout_info();
         let policy_dir = self.policy_dir();
+        let (tdc_dir, goals_file) = (self.tdc_dir(), self.goals_file());
+        let (task_dir, action_dir) = (self.task_model_dir(), self.action_model_dir());
         check_models_here(&[
             ("--policy", &policy_dir, policy.is_none()),
-            ("--tdc", &self.tdc, need_tdc),
-            ("--goals", &self.goals, true),
-            ("--task-model", &self.task_model, need_task),
-            ("--action-model", &self.action_model, need_action),
+            ("--tdc", &tdc_dir, need_tdc),
+            ("--goals", &goals_file, true),
+            ("--task-model", &task_dir, need_task),
+            ("--action-model", &action_dir, need_action),
         ])?;
+        self.note_unused(need_tdc, true, kinds, |flag| match flag {
+            "--tdc" => "no planner of this run selects nodes with the TDC (the tdc selector does)",
+            "--task-model" => {
+                "no planner of this run propagates with the task model (`--model task` does, \
+                 and eval's belt-task and cem-task)"
+            }
+            _ => {
+                "no planner of this run propagates with the action model (`--model action` \
+                 does, and eval's belt-action)"
+            }
+        });
         let policy = match policy {
             Some(policy) => policy,
             None => load_policy(&policy_dir)
@@ -125,21 +192,21 @@ impl ModelArgs {
         };
         let tdc = if need_tdc {
             Some(Arc::new(
-                Tdc::load_for_layout(&self.tdc, &layout)
-                    .with_context(|| format!("loading the TDC from {}", self.tdc.display()))?,
+                Tdc::load_for_layout(&tdc_dir, &layout)
+                    .with_context(|| format!("loading the TDC from {}", tdc_dir.display()))?,
             ))
         } else {
             None
         };
-        let goals = GoalBank::load(&self.goals).with_context(|| {
+        let goals = GoalBank::load(&goals_file).with_context(|| {
             format!(
                 "loading the goal samples {} (make them with `belt goals`)",
-                self.goals.display()
+                goals_file.display()
             )
         })?;
         let learned = belt_eval::edges::LearnedModels::load_needed(
-            &self.task_model,
-            &self.action_model,
+            &task_dir,
+            &action_dir,
             need_task,
             need_action,
         )
@@ -150,7 +217,7 @@ impl ModelArgs {
                 eprintln!(
                     "note: the task model in {} scales edge durations by {scale} steps, the \
                      longest of its D_π by default; a duration of {d} asks it to extrapolate",
-                    self.task_model.display()
+                    task_dir.display()
                 );
             }
             let (want, have) = (tm.config().dims.latent_dim, policy.latent_dim());
@@ -159,7 +226,7 @@ impl ModelArgs {
                     "the task model in {} models a policy with {want}-entry latent plans, and the \
                      policy in {} has {have} ({}); give a task model trained on this policy's \
                      rollouts with --task-model, or its own policy with --policy",
-                    self.task_model.display(),
+                    task_dir.display(),
                     policy_dir.display(),
                     if have == 0 { "a GCBC" } else { "a Play-LMP" }
                 );
@@ -177,7 +244,7 @@ impl ModelArgs {
                     "the task model in {} models the policy with weights hash {want} (its D_π), \
                      and the policy in {} has {have}; give a task model trained on this \
                      policy's rollouts with --task-model, or its own policy with --policy",
-                    self.task_model.display(),
+                    task_dir.display(),
                     policy_dir.display()
                 );
             }
@@ -694,6 +761,14 @@ pub fn execute_cmd(args: &ExecuteArgs) -> Result<()> {
             "note: {} names no policy (it was written before plans did); executing it with {}",
             args.plan.display(),
             policy_dir.display()
+        );
+    }
+    if args.replan == 0 {
+        model_args.note_unused(
+            false,
+            false,
+            &[],
+            |_| "`belt execute` reads only the plan and its policy, unless --replan is above 0",
         );
     }
     let layout = layout_info();

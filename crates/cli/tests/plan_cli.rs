@@ -60,8 +60,13 @@ fn a_task_model_plan_is_written_executed_and_reported() {
     assert_eq!(v["nodes"], 51);
     assert_eq!(v["chain"], "open_drawer,close_drawer");
     // The cutoff rule's flags are noted as unused only by selectors that do not use them:
-    // the oracle selector is the cutoff rule over the environment's own distance.
-    for (selector, unused) in [("oracle", false), ("tdc", false), ("l2", true)] {
+    // the oracle selector is the cutoff rule over the environment's own distance. A model
+    // named that the plan does not read is noted too (the TDC only the tdc selector reads).
+    for (selector, unused, tdc_read) in [
+        ("oracle", false, false),
+        ("tdc", false, true),
+        ("l2", true, false),
+    ] {
         let other = tmp.path().join(format!("plan-{selector}.json"));
         let out = belt(&[
             "plan",
@@ -78,12 +83,26 @@ fn a_task_model_plan_is_written_executed_and_reported() {
             "--progress-first",
             "--goal-draws",
             "3",
+            "--tdc",
+            "models/tdc",
+            "--action-model",
+            "models/action-model",
             "--out",
             other.to_str().unwrap(),
         ]);
         assert!(out.status.success(), "{selector}: {}", stderr(&out));
         let err = stderr(&out);
         assert_eq!(err.contains("does not use it"), unused, "{selector}: {err}");
+        assert_eq!(
+            err.contains("note: --tdc models/tdc is not read: no planner of this run selects"),
+            !tdc_read,
+            "{selector}: {err}"
+        );
+        assert!(
+            err.contains("note: --action-model models/action-model is not read"),
+            "{selector}: {err}"
+        );
+        assert!(!err.contains("--goals"), "{selector}: {err}");
         assert_eq!(
             err.contains("--progress-first orders"),
             unused,
@@ -126,10 +145,19 @@ fn a_task_model_plan_is_written_executed_and_reported() {
         "--seed",
         "3",
         "--json",
+        "--goals",
+        "models/goals.json",
         "--trace",
         trace.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(
+            "note: --goals models/goals.json is not read: `belt execute` reads only the plan"
+        ),
+        "{}",
+        stderr(&out)
+    );
     let v = last_json(&out);
     assert_eq!(v["replays"], 2);
     assert_eq!(v["verdicts"].as_array().unwrap().len(), 2);
