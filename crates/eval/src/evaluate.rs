@@ -520,6 +520,9 @@ pub fn run_one(
                 } else {
                     CemRefit::Successful
                 },
+                // BELT's durations: the same edges to choose from as the planner it is
+                // compared with.
+                durations: cfg.planner.durations.clone(),
                 ..CemConfig::with_budget(cfg.planner.samples, tasks.len(), cfg.cem_iterations, seed)
             };
             let out = cem(&problem, policy, &models.goals, prop.as_mut(), &ccfg)?;

@@ -129,6 +129,28 @@ fn scripted_goals_complete_the_chain_and_cem_spends_its_budget() {
     assert!(out.tasks_done <= 2);
 }
 
+#[test]
+fn cem_in_an_evaluation_draws_the_evaluations_durations() {
+    // BELT and CEM are compared with the same edge durations: a run's `--durations` is
+    // CEM's choice too, as its records say.
+    let m = models();
+    let chains = select_chains(2, Some(1), 2);
+    let cfg = EvalConfig {
+        planner: PlannerConfig {
+            samples: 8,
+            durations: vec![16],
+            ..PlannerConfig::default()
+        },
+        replays: 1,
+        cem_iterations: 2,
+        ..EvalConfig::default()
+    };
+    let (index, tasks) = &chains[0];
+    let method = Method::parse("cem-sim", 64.0).unwrap();
+    let rec = belt_eval::evaluate::run_one(&method, *index, tasks, &m, &cfg).unwrap();
+    assert_eq!(rec.cost, Some(16 * tasks.len() as u64), "{rec:?}");
+}
+
 /// A propagator whose edge ends at its task's goal (`jump`) or where it started, and which
 /// records every goal it is given, in order.
 struct Recording {
