@@ -68,7 +68,7 @@ fn summary(r: &DynamicsTrainReport, asked: usize) -> String {
 #[derive(Debug, Args)]
 pub(crate) struct FreshArgs {
     /// Policy that collects the fresh rollouts (for the task model: the one it was trained on).
-    #[arg(long, default_value = "models/policy-gcbc")]
+    #[arg(long, default_value = FRESH_POLICY)]
     policy: PathBuf,
     /// Minutes of fresh play to draw starts and goals from.
     #[arg(long, default_value_t = FreshData::default().play_minutes)]
@@ -86,7 +86,29 @@ pub(crate) struct FreshArgs {
     work: Option<PathBuf>,
 }
 
+/// The policy of [`FreshArgs`] by default.
+const FRESH_POLICY: &str = "models/policy-gcbc";
+
 impl FreshArgs {
+    /// Notes each fresh-data flag given (not at its default) that a check on `--data` does
+    /// not read; `seed_read`: the check draws from its data with `--seed`.
+    pub(crate) fn note_unused_with_data(&self, seed_read: bool) {
+        let paper = FreshData::default();
+        let given = [
+            ("--policy", self.policy != Path::new(FRESH_POLICY)),
+            ("--play-minutes", self.play_minutes != paper.play_minutes),
+            ("--rollouts", self.rollouts != paper.rollouts),
+            ("--seed", !seed_read && self.seed != paper.seed),
+            ("--work", self.work.is_some()),
+        ];
+        for (flag, _) in given.iter().filter(|(_, given)| *given) {
+            eprintln!(
+                "note: {flag} is not read: it sets the fresh data a check makes without --data, \
+                 and --data is given"
+            );
+        }
+    }
+
     /// Makes the fresh data and hands its (play, rollouts) folders to `f`.
     pub(crate) fn with_data<T>(
         &self,
@@ -209,7 +231,10 @@ pub fn task_model(args: &TaskModelArgs) -> Result<()> {
         task_model_check(&tm, &d).with_context(|| format!("checking {}", model.display()))
     };
     let report = match data {
-        Some(d) => check(d)?,
+        Some(d) => {
+            fresh.note_unused_with_data(false);
+            check(d)?
+        }
         None => fresh.with_data(
             |p| {
                 let want = tm.config().policy_weights_hash.as_deref();
@@ -299,6 +324,7 @@ pub fn action_model(args: &ActionModelArgs) -> Result<()> {
     let report = if data.is_empty() {
         fresh.with_data(|_| Ok(()), |play, rollouts| check(&[play, rollouts]))?
     } else {
+        fresh.note_unused_with_data(true);
         let dirs: Vec<&Path> = data.iter().map(PathBuf::as_path).collect();
         check(&dirs)?
     };

@@ -447,9 +447,9 @@ struct BenchArgs {
     #[arg(long, default_value_t = 96)]
     min_steps: usize,
     /// Redraw a Play-LMP's latent plan from the plan proposal every this many steps (0:
-    /// once per trial). GCBC has no latent and ignores it.
-    #[arg(long, default_value_t = 32)]
-    replan_every: usize,
+    /// once per trial) [default: 32]. A GCBC has no latent plan and does not read it.
+    #[arg(long)]
+    replan_every: Option<usize>,
 }
 
 impl BenchArgs {
@@ -477,9 +477,18 @@ impl BenchArgs {
                 ActionMode::Sample
             },
             min_steps: self.min_steps,
-            replan_every: self.replan_every,
+            replan_every: self
+                .replan_every
+                .unwrap_or(GoalReachingConfig::default().replan_every),
             ..GoalReachingConfig::default()
         };
+        if let (Some(n), 0) = (self.replan_every, policy.latent_dim()) {
+            eprintln!(
+                "note: --replan-every {n} is not read: the policy in {} is a GCBC, which has no \
+                 latent plan to redraw",
+                self.model.display()
+            );
+        }
         Ok((policy, cfg))
     }
 }
@@ -671,6 +680,13 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
     crate::check_output_folder("--out", &args.out)?;
     let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
+    if args.any_goal_fraction >= 1.0 && args.goal_max != RolloutConfig::default().dt_max {
+        eprintln!(
+            "note: --goal-max {} is not read: with --any-goal-fraction 1 every goal is any play \
+             state (--goal-min still keeps the starts that many steps before an episode's end)",
+            args.goal_max
+        );
+    }
     let bar = ProgressBar::new(args.count as u64);
     bar.set_style(crate::bar_style(
         "rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})",
@@ -826,6 +842,7 @@ pub fn tdc(args: &TdcArgs) -> Result<()> {
     let r = if data.is_empty() {
         fresh.with_data(|_| Ok(()), |play, rollouts| check(&[play, rollouts]))?
     } else {
+        fresh.note_unused_with_data(true);
         let dirs: Vec<&std::path::Path> = data.iter().map(PathBuf::as_path).collect();
         check(&dirs)?
     };

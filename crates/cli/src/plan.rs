@@ -175,14 +175,16 @@ impl ModelArgs {
             ("--action-model", &action_dir, need_action),
         ])?;
         self.note_unused(need_tdc, true, kinds, |flag| match flag {
-            "--tdc" => "no planner of this run selects nodes with the TDC (the tdc selector does)",
+            "--tdc" => {
+                "no planner of this run selects nodes with the TDC (only the tdc selector does)"
+            }
             "--task-model" => {
-                "no planner of this run propagates with the task model (`--model task` does, \
-                 and eval's belt-task and cem-task)"
+                "no planner of this run propagates with the task model (only `--model task`, \
+                 eval's belt-task and cem-task, and replans of plans made with them do)"
             }
             _ => {
-                "no planner of this run propagates with the action model (`--model action` \
-                 does, and eval's belt-action)"
+                "no planner of this run propagates with the action model (only `--model \
+                 action`, eval's belt-action, and replans of plans made with them do)"
             }
         });
         let policy = match policy {
@@ -261,12 +263,13 @@ impl ModelArgs {
 /// Planner flags shared by `belt plan` and `belt eval`.
 #[derive(Debug, Args, Clone)]
 pub struct PlannerArgs {
-    /// Planner iterations (edge rollouts; CEM gets the same budget).
-    #[arg(long, default_value_t = 2500)]
-    samples: usize,
-    /// Edge durations in control steps, comma-separated.
-    #[arg(long, default_value = "32,64,96", value_delimiter = ',')]
-    durations: Vec<u32>,
+    /// Planner iterations (edge rollouts; CEM gets the same budget) [default: 2500].
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Edge durations in control steps, comma-separated (CEM draws from the same)
+    /// [default: 32,64,96].
+    #[arg(long, value_delimiter = ',')]
+    durations: Option<Vec<u32>>,
     /// Cutoff (control steps) of the `tdc` and `oracle` selectors, and of eval methods without
     /// a selector suffix [default: 64, the paper's].
     #[arg(long)]
@@ -278,7 +281,7 @@ impl PlannerArgs {
     /// a positive finite number of control steps) and returns the cutoff: `--d-cutoff`, or the
     /// paper's 64.
     fn checked_d_cutoff(&self) -> Result<f64> {
-        if self.samples == 0 {
+        if self.samples == Some(0) {
             bail!("--samples 0 plans nothing; give at least 1 (the paper's: 2500)");
         }
         let d = self.d_cutoff.unwrap_or(64.0);
@@ -291,11 +294,24 @@ impl PlannerArgs {
     }
 
     fn config(&self) -> PlannerConfig {
+        let paper = PlannerConfig::default();
         PlannerConfig {
-            samples: self.samples,
-            durations: self.durations.clone(),
-            ..PlannerConfig::default()
+            samples: self.samples.unwrap_or(paper.samples),
+            durations: self.durations.clone().unwrap_or(paper.durations.clone()),
+            ..paper
         }
+    }
+
+    /// The flags given (not left to their defaults) that only the planners read: BELT's and
+    /// CEM's.
+    fn given_planner_flags(&self) -> Vec<&'static str> {
+        [
+            ("--samples", self.samples.is_some()),
+            ("--durations", self.durations.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(flag, given)| given.then_some(flag))
+        .collect()
     }
 }
 
@@ -513,7 +529,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     let models = args.models.load(
         matches!(selector, SelectorKind::Tdc { .. }),
         &[model],
-        &args.planner.durations,
+        &args.planner.config().durations,
     )?;
     let problem = ChainProblem::from_start(tasks, &args.start)?;
     let settings = PlanSettings {
@@ -595,7 +611,7 @@ pub struct ExecuteArgs {
     #[arg(long)]
     frames: Option<PathBuf>,
     /// Frame interval (control steps) of `--frames`.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, requires = "frames")]
     every: usize,
     /// Print `{"replays":N,"successes":K,"verdicts":[..],"tasks_done":[..]}` as the last line.
     #[arg(long)]
@@ -906,9 +922,9 @@ pub struct EvalArgs {
     /// Seed (chain draw, starts, plans, executions).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// CEM refit iterations.
-    #[arg(long, default_value_t = 5)]
-    cem_iterations: usize,
+    /// CEM refit iterations [default: 5].
+    #[arg(long)]
+    cem_iterations: Option<usize>,
     #[command(flatten)]
     planner: PlannerArgs,
     #[command(flatten)]
@@ -966,8 +982,25 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             }
         }
     }
-    if args.cem_iterations == 0 && methods.iter().any(|m| matches!(m, Method::Cem { .. })) {
-        bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)");
+    let runs_cem = methods.iter().any(|m| matches!(m, Method::Cem { .. }));
+    match args.cem_iterations {
+        Some(0) if runs_cem => bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)"),
+        Some(n) if !runs_cem => eprintln!(
+            "note: --cem-iterations {n} is not read: none of --methods {} is a cem-* method",
+            args.methods
+        ),
+        _ => {}
+    }
+    if methods
+        .iter()
+        .all(|m| matches!(m, Method::Lmp | Method::ChainLmp { .. }))
+    {
+        for flag in args.planner.given_planner_flags() {
+            eprintln!(
+                "note: {flag} is not read: lmp and chain-lmp run the policy towards their goals \
+                 without a planner"
+            );
+        }
     }
     // `belt-task` and `belt-task:tdc64` are one method: the names say so.
     let mut names: Vec<String> = methods.iter().map(Method::name).collect();
@@ -1013,7 +1046,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     crate::check_output_file("--out", &args.out, &[] as &[(&str, &Path)], None)?;
     let models = args
         .models
-        .load(need_tdc, &learned, &args.planner.durations)?;
+        .load(need_tdc, &learned, &args.planner.config().durations)?;
     crate::chains::check_length(args.length)?;
     let chains = select_chains(args.length, count, args.seed);
     if chains.is_empty() {
@@ -1041,7 +1074,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         planner: args.planner.config(),
         replays: args.replays,
         seed: args.seed,
-        cem_iterations: args.cem_iterations,
+        cem_iterations: args
+            .cem_iterations
+            .unwrap_or(EvalConfig::default().cem_iterations),
         ..EvalConfig::default()
     };
     let total = methods.len()

@@ -49,7 +49,7 @@ enum SkillsCommand {
         #[arg(long)]
         frames: Option<PathBuf>,
         /// With --frames: draw every this many control steps (and each task's last step).
-        #[arg(long, default_value_t = 15)]
+        #[arg(long, default_value_t = 15, requires = "frames")]
         every: usize,
         /// Print the verdict as one JSON object on the last line.
         #[arg(long)]

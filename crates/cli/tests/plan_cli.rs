@@ -779,3 +779,165 @@ fn the_policy_trace_writes_every_step_and_names_a_bad_task() {
     let err = stderr(&out);
     assert!(err.contains("--tasks is empty"), "{err}");
 }
+
+#[test]
+fn options_a_run_does_not_read_are_noted_or_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
+    // The oracle baselines plan nothing: the planner's and CEM's flags are noted.
+    let out = belt(&[
+        "eval",
+        "--methods",
+        "lmp,chain-lmp",
+        "--chains",
+        "1",
+        "--replays",
+        "1",
+        "--samples",
+        "7",
+        "--durations",
+        "16",
+        "--cem-iterations",
+        "9",
+        "--out",
+        &t("oracles.jsonl"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    for flag in ["--samples", "--durations"] {
+        assert!(
+            err.contains(&format!("note: {flag} is not read: lmp and chain-lmp")),
+            "{flag}: {err}"
+        );
+    }
+    assert!(
+        err.contains("note: --cem-iterations 9 is not read: none of --methods"),
+        "{err}"
+    );
+    // A frame interval without frames is refused by the parser, before any work.
+    for args in [
+        &["execute", "plan.json", "--every", "5"][..],
+        &["skills", "run", "--chain", "open_drawer", "--every", "5"],
+    ] {
+        let out = belt(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(
+            stderr(&out).contains("--frames"),
+            "{args:?}: {}",
+            stderr(&out)
+        );
+    }
+    // A GCBC has no latent plan to redraw.
+    let out = belt(&[
+        "policy",
+        "check",
+        "--model",
+        "models/policy-gcbc",
+        "--trials",
+        "1",
+        "--replan-every",
+        "5",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(
+            "note: --replan-every 5 is not read: the policy in models/policy-gcbc is a GCBC"
+        ),
+        "{}",
+        stderr(&out)
+    );
+    // A check on --data makes no fresh data: its flags are noted (the TDC check's --seed
+    // draws its pairs, and is read).
+    let play = t("play");
+    common::succeeded(&belt(&[
+        "play",
+        "--minutes",
+        "0.5",
+        "--seed",
+        "3",
+        "--out",
+        &play,
+    ]));
+    let out = belt(&[
+        "tdc",
+        "check",
+        "--model",
+        "models/tdc",
+        "--data",
+        &play,
+        "--pairs",
+        "50",
+        "--seed",
+        "3",
+        "--rollouts",
+        "5",
+        "--work",
+        &t("work"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    for flag in ["--rollouts", "--work"] {
+        assert!(
+            err.contains(&format!("note: {flag} is not read: it sets the fresh data")),
+            "{flag}: {err}"
+        );
+    }
+    assert!(!err.contains("note: --seed"), "{err}");
+    assert!(!tmp.path().join("work").exists());
+    // Every goal drawn from anywhere: the goal's offset is never drawn.
+    let out = belt(&[
+        "rollouts",
+        "--policy",
+        "models/policy-gcbc",
+        "--play",
+        &play,
+        "--count",
+        "2",
+        "--any-goal-fraction",
+        "1",
+        "--goal-max",
+        "100",
+        "--out",
+        &t("rollouts"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("note: --goal-max 100 is not read"),
+        "{}",
+        stderr(&out)
+    );
+    // Training on with a cosine rate is told what it does to the schedule (and in plain
+    // text: no colour codes where stderr is not a terminal).
+    let config = t("tiny.toml");
+    std::fs::write(
+        &config,
+        "arch = \"gcbc\"\nhidden = 16\nbatch = 4\nwindow_min = 8\nwindow_max = 16\nsteps = 2\n\
+         lr_final = 1e-5\ncheckpoint_every = 1\neval_every = 1\n",
+    )
+    .unwrap();
+    let train = |steps: &str| {
+        belt(&[
+            "train",
+            "policy",
+            "--data",
+            &play,
+            "--config",
+            &config,
+            "--out",
+            &t("policy"),
+            "--steps",
+            steps,
+        ])
+    };
+    let out = train("2");
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("cosine"), "{}", stderr(&out));
+    let out = train("4");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("resuming a run of 2 steps at step 2 to train to 4: its cosine learning rate"),
+        "{err}"
+    );
+    assert!(!err.contains('\u{1b}'), "{err:?}");
+}

@@ -1016,6 +1016,22 @@ pub fn train_on_data(
         if let Some((step, dir)) = existing.last() {
             let old = checkpoint::read_config(dir)?;
             check_resume(dir, &old, &base_cfg)?;
+            // Other steps are allowed (training on, or stopping sooner), but a cosine rate
+            // is a function of the total: the steps trained had another schedule.
+            if let (Some(f), true) = (cfg.lr_final, old.train.steps != cfg.steps) {
+                tracing::warn!(
+                    "resuming a run of {old_steps} steps at step {step} to train to {}: its \
+                     cosine learning rate (lr {} to lr_final {f}) is drawn over the new total, \
+                     {:.3e} at step {step} where the run had {:.3e}; the weights will be \
+                     neither a {old_steps}- nor a {}-step run's",
+                    cfg.steps,
+                    cfg.lr,
+                    lr_at(cfg, *step),
+                    lr_at(&old.train, *step),
+                    cfg.steps,
+                    old_steps = old.train.steps,
+                );
+            }
             let bytes = checkpoint::read_weights_bytes(dir, &old)?;
             let map = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
                 LearnError::CorruptCheckpoint {
