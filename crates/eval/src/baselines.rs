@@ -273,7 +273,8 @@ pub struct CemConfig {
 
 impl CemConfig {
     /// A configuration spending `edges` edge rollouts on a chain of `stages` tasks, in
-    /// `iterations` rounds (the BELT comparison: `edges` = BELT's samples).
+    /// `iterations` rounds (the BELT comparison: `edges` = BELT's samples), with the paper's
+    /// durations 32, 64 and 96 (an evaluation gives its planner's instead).
     pub fn with_budget(edges: usize, stages: usize, iterations: usize, seed: u64) -> Self {
         let population = (edges / (stages.max(1) * iterations.max(1))).max(2);
         Self {

@@ -286,10 +286,25 @@ fn refit_to_progress_as_plain_cem(r: &EvalRecord) -> bool {
 /// The [`run_settings`] field naming what CEM without `+progress` refits to.
 const CEM_REFIT: &str = "cem_refit";
 
+/// The [`run_settings`] field saying that CEM draws the planner's edge durations; records
+/// written before it drew 32, 64 and 96 whatever the run's durations were.
+const CEM_DURATIONS: &str = "cem_durations";
+
+/// Whether `r` is a CEM record drawn from 32, 64 and 96 in a run whose planner durations
+/// were others: a record of other edges than CEM now draws in that run.
+fn cem_at_other_durations(r: &EvalRecord) -> bool {
+    matches!(Method::parse(&r.method, 64.0), Ok(Method::Cem { .. }))
+        && r.settings.as_ref().is_some_and(|s| {
+            s.get(CEM_DURATIONS).is_none()
+                && s["planner"]["durations"] != serde_json::json!([32, 64, 96])
+        })
+}
+
 /// Settings shared by every method of one evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalConfig {
-    /// Planner settings of BELT (samples = the edge budget of CEM too).
+    /// Planner settings of BELT (samples = the edge budget of CEM too, and durations the
+    /// edges CEM draws from).
     pub planner: PlannerConfig,
     /// Executions of each plan.
     pub replays: usize,
@@ -729,6 +744,8 @@ pub fn run_settings(models: &Models, cfg: &EvalConfig) -> serde_json::Value {
         // What a CEM method without `+progress` refits to (records before it was the paper's
         // rule lack the field; see `check_resumable`).
         "cem_refit": CemRefit::Successful,
+        // That CEM draws the planner's durations (records before drew 32, 64 and 96).
+        "cem_durations": "planner",
         "planner": cfg.planner,
         "goal_run": cfg.goal_run,
         "tdc": models.tdc.as_ref().map(|t| t.config().weights_hash.clone()),
@@ -952,6 +969,17 @@ fn check_resumable(
             m = r.method
         )));
     }
+    if let Some(r) = records.iter().find(|r| cem_at_other_durations(r)) {
+        return Err(refuse(format!(
+            "its {} records were written when CEM drew its edges from 32, 64 and 96 steps \
+             whatever the run's durations ({} there); CEM now draws the run's",
+            r.method,
+            r.settings
+                .as_ref()
+                .map_or(serde_json::Value::Null, |s| s["planner"]["durations"]
+                    .clone())
+        )));
+    }
     let want = run_settings(models, cfg);
     let mut unchecked = Unchecked::default();
     for r in records {
@@ -968,7 +996,9 @@ fn check_resumable(
                     .into_iter()
                     .flatten()
                     .filter(|(k, v)| {
-                        !v.is_null() && have.get(k.as_str()).is_none() && *k != CEM_REFIT
+                        !v.is_null()
+                            && have.get(k.as_str()).is_none()
+                            && ![CEM_REFIT, CEM_DURATIONS].contains(&k.as_str())
                     })
                     .map(|(k, _)| k.clone())
                     .collect();

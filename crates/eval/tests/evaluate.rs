@@ -149,6 +149,38 @@ fn cem_in_an_evaluation_draws_the_evaluations_durations() {
     let method = Method::parse("cem-sim", 64.0).unwrap();
     let rec = belt_eval::evaluate::run_one(&method, *index, tasks, &m, &cfg).unwrap();
     assert_eq!(rec.cost, Some(16 * tasks.len() as u64), "{rec:?}");
+    // Records from before, which drew 32, 64 and 96 whatever the run's durations, are not
+    // resumed into at other durations; at those durations they are CEM's now, and resume.
+    let dir = tempfile::tempdir().unwrap();
+    for (durations, resumes) in [(vec![16], false), (vec![32, 64, 96], true)] {
+        let cfg = EvalConfig {
+            planner: PlannerConfig {
+                durations,
+                ..cfg.planner.clone()
+            },
+            ..cfg.clone()
+        };
+        let out = dir.path().join(format!("{resumes}.jsonl"));
+        run_eval(&[method], &chains, (0, 1), &m, &cfg, &out, &|_| {}).unwrap();
+        let old = without_setting(&std::fs::read_to_string(&out).unwrap(), "cem_durations");
+        std::fs::write(&out, &old).unwrap();
+        let r = run_eval(&[method], &chains, (0, 1), &m, &cfg, &out, &|_| {});
+        match r {
+            Ok(s) => {
+                assert!(resumes);
+                assert_eq!((s.skipped, s.ran, s.partly_checked), (1, 0, 0));
+            }
+            Err(e) => {
+                assert!(!resumes, "{e}");
+                let e = e.to_string();
+                assert!(
+                    e.contains("drew its edges from 32, 64 and 96") && e.contains("[16]"),
+                    "{e}"
+                );
+                assert_eq!(std::fs::read_to_string(&out).unwrap(), old);
+            }
+        }
+    }
 }
 
 /// A propagator whose edge ends at its task's goal (`jump`) or where it started, and which
@@ -716,7 +748,7 @@ fn a_killed_evaluation_resumes_without_losing_or_redoing_pairs() {
         .lines()
         .map(|l| serde_json::from_str::<EvalRecord>(l).unwrap())
         .find(|r| r.replays > 0)
-        .expect("chain-lmp's records run their executions");
+        .expect("a record that ran its executions (chain-lmp's, where its skills did a task)");
     let mut other = r.clone();
     other.successes = (r.successes + 1) % (r.replays + 1);
     assert_ne!(other.successes, r.successes);
