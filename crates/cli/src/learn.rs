@@ -447,7 +447,8 @@ struct BenchArgs {
     #[arg(long, default_value_t = 96)]
     min_steps: usize,
     /// Redraw a Play-LMP's latent plan from the plan proposal every this many steps (0:
-    /// once per trial) [default: 32]. A GCBC has no latent plan and does not read it.
+    /// once per trial) [default: 32]. A GCBC has no latent plan: with action chunks it starts
+    /// a new chunk there, without them it does not read it.
     #[arg(long)]
     replan_every: Option<usize>,
 }
@@ -482,10 +483,10 @@ impl BenchArgs {
                 .unwrap_or(GoalReachingConfig::default().replan_every),
             ..GoalReachingConfig::default()
         };
-        if let (Some(n), 0) = (self.replan_every, policy.latent_dim()) {
+        if let (Some(n), 0, ..=1) = (self.replan_every, policy.latent_dim(), policy.chunk()) {
             eprintln!(
-                "note: --replan-every {n} is not read: the policy in {} is a GCBC, which has no \
-                 latent plan to redraw",
+                "note: --replan-every {n} is not read: the policy in {} is a GCBC without action \
+                 chunks, which has no latent plan to redraw and no chunk to start again",
                 self.model.display()
             );
         }
@@ -680,13 +681,6 @@ pub fn rollouts(args: &RolloutsArgs) -> Result<()> {
     crate::check_output_folder("--out", &args.out)?;
     let policy = load_policy(&args.policy)
         .with_context(|| format!("loading the policy in {}", args.policy.display()))?;
-    if args.any_goal_fraction >= 1.0 && args.goal_max != RolloutConfig::default().dt_max {
-        eprintln!(
-            "note: --goal-max {} is not read: with --any-goal-fraction 1 every goal is any play \
-             state (--goal-min still keeps the starts that many steps before an episode's end)",
-            args.goal_max
-        );
-    }
     let bar = ProgressBar::new(args.count as u64);
     bar.set_style(crate::bar_style(
         "rollouts [{bar:40}] {pos}/{len} ({elapsed}<{eta})",

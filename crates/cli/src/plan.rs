@@ -986,7 +986,8 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     match args.cem_iterations {
         Some(0) if runs_cem => bail!("--cem-iterations 0 runs no CEM; give at least 1 (default 5)"),
         Some(n) if !runs_cem => eprintln!(
-            "note: --cem-iterations {n} is not read: none of --methods {} is a cem-* method",
+            "note: --cem-iterations {n} changes no result: none of --methods {} is a cem-* \
+             method (it is recorded in the results' settings: a resume gives it again)",
             args.methods
         ),
         _ => {}
@@ -997,8 +998,9 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     {
         for flag in args.planner.given_planner_flags() {
             eprintln!(
-                "note: {flag} is not read: lmp and chain-lmp run the policy towards their goals \
-                 without a planner"
+                "note: {flag} changes no result: lmp and chain-lmp run the policy towards their \
+                 goals without a planner (it is recorded in the results' settings: a resume \
+                 gives it again)"
             );
         }
     }

@@ -806,12 +806,14 @@ fn options_a_run_does_not_read_are_noted_or_refused() {
     let err = stderr(&out);
     for flag in ["--samples", "--durations"] {
         assert!(
-            err.contains(&format!("note: {flag} is not read: lmp and chain-lmp")),
+            err.contains(&format!(
+                "note: {flag} changes no result: lmp and chain-lmp"
+            )),
             "{flag}: {err}"
         );
     }
     assert!(
-        err.contains("note: --cem-iterations 9 is not read: none of --methods"),
+        err.contains("note: --cem-iterations 9 changes no result: none of --methods"),
         "{err}"
     );
     // A frame interval without frames is refused by the parser, before any work.
@@ -884,28 +886,6 @@ fn options_a_run_does_not_read_are_noted_or_refused() {
     }
     assert!(!err.contains("note: --seed"), "{err}");
     assert!(!tmp.path().join("work").exists());
-    // Every goal drawn from anywhere: the goal's offset is never drawn.
-    let out = belt(&[
-        "rollouts",
-        "--policy",
-        "models/policy-gcbc",
-        "--play",
-        &play,
-        "--count",
-        "2",
-        "--any-goal-fraction",
-        "1",
-        "--goal-max",
-        "100",
-        "--out",
-        &t("rollouts"),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("note: --goal-max 100 is not read"),
-        "{}",
-        stderr(&out)
-    );
     // Training on with a cosine rate is told what it does to the schedule (and in plain
     // text: no colour codes where stderr is not a terminal).
     let config = t("tiny.toml");
@@ -939,5 +919,9 @@ fn options_a_run_does_not_read_are_noted_or_refused() {
         err.contains("resuming a run of 2 steps at step 2 to train to 4: its cosine learning rate"),
         "{err}"
     );
+    // Nothing to train: nothing to warn of.
+    let out = train("1");
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("cosine"), "{}", stderr(&out));
     assert!(!err.contains('\u{1b}'), "{err:?}");
 }

@@ -9,17 +9,22 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// `belt`, with the logging its tests read: warnings, in plain text (whatever the
+/// environment that runs the tests sets).
+fn command() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_belt"));
+    c.env_remove("BELT_LOG").env_remove("NO_COLOR");
+    c
+}
+
 /// Runs `belt` with `args` in the test's working directory.
 pub fn belt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_belt"))
-        .args(args)
-        .output()
-        .expect("run belt")
+    command().args(args).output().expect("run belt")
 }
 
 /// Runs `belt` with `args` from the workspace root.
 pub fn belt_at_root(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_belt"))
+    command()
         .current_dir(root())
         .args(args)
         .output()
