@@ -996,11 +996,13 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         .iter()
         .all(|m| matches!(m, Method::Lmp | Method::ChainLmp { .. }))
     {
-        for flag in args.planner.given_planner_flags() {
+        // (The goal samples too: their goals are the chain's scripted ones.)
+        let goals = args.models.goals.is_some().then_some("--goals");
+        for flag in args.planner.given_planner_flags().into_iter().chain(goals) {
             eprintln!(
-                "note: {flag} changes no result: lmp and chain-lmp run the policy towards their \
-                 goals without a planner (it is recorded in the results' settings: a resume \
-                 gives it again)"
+                "note: {flag} changes no result: lmp and chain-lmp run the policy towards the \
+                 chain's scripted goals without a planner (it is recorded in the results' \
+                 settings: a resume gives it again)"
             );
         }
     }

@@ -799,12 +799,14 @@ fn options_a_run_does_not_read_are_noted_or_refused() {
         "16",
         "--cem-iterations",
         "9",
+        "--goals",
+        "models/goals.json",
         "--out",
         &t("oracles.jsonl"),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let err = stderr(&out);
-    for flag in ["--samples", "--durations"] {
+    for flag in ["--samples", "--durations", "--goals"] {
         assert!(
             err.contains(&format!(
                 "note: {flag} changes no result: lmp and chain-lmp"
