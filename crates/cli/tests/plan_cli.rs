@@ -888,6 +888,57 @@ fn options_a_run_does_not_read_are_noted_or_refused() {
     }
     assert!(!err.contains("note: --seed"), "{err}");
     assert!(!tmp.path().join("work").exists());
+    // The task-model check draws nothing with --seed; the action-model check reads it.
+    let rollouts = t("rollouts");
+    common::succeeded(&belt(&[
+        "rollouts",
+        "--policy",
+        "models/policy-gcbc",
+        "--play",
+        &play,
+        "--count",
+        "4",
+        "--out",
+        &rollouts,
+    ]));
+    let out = belt(&[
+        "task-model",
+        "check",
+        "--model",
+        "models/task-model",
+        "--data",
+        &rollouts,
+        "--seed",
+        "5",
+        "--policy",
+        "models/policy",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for flag in ["--seed", "--policy"] {
+        assert!(
+            stderr(&out).contains(&format!("note: {flag} is not read: it sets the fresh data")),
+            "{flag}: {}",
+            stderr(&out)
+        );
+    }
+    let out = belt(&[
+        "action-model",
+        "check",
+        "--model",
+        "models/action-model",
+        "--data",
+        &play,
+        "--seed",
+        "5",
+        "--play-minutes",
+        "3",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("note: --play-minutes is not read") && !err.contains("note: --seed"),
+        "{err}"
+    );
     // Training on with a cosine rate is told what it does to the schedule (and in plain
     // text: no colour codes where stderr is not a terminal).
     let config = t("tiny.toml");
