@@ -15,6 +15,7 @@ use clap::{Args, Subcommand};
 use indicatif::ProgressBar;
 
 use crate::learn::TrainCommon;
+use crate::plan::DEFAULT_POLICY;
 
 /// Which model `belt train` trains here.
 pub enum Which<'a> {
@@ -68,7 +69,7 @@ fn summary(r: &DynamicsTrainReport, asked: usize) -> String {
 #[derive(Debug, Args)]
 pub(crate) struct FreshArgs {
     /// Policy that collects the fresh rollouts (for the task model: the one it was trained on).
-    #[arg(long, default_value = FRESH_POLICY)]
+    #[arg(long, default_value = DEFAULT_POLICY)]
     policy: PathBuf,
     /// Minutes of fresh play to draw starts and goals from.
     #[arg(long, default_value_t = FreshData::default().play_minutes)]
@@ -86,16 +87,13 @@ pub(crate) struct FreshArgs {
     work: Option<PathBuf>,
 }
 
-/// The policy of [`FreshArgs`] by default.
-const FRESH_POLICY: &str = "models/policy-gcbc";
-
 impl FreshArgs {
     /// Notes each fresh-data flag given (not at its default) that a check on `--data` does
     /// not read; `seed_read`: the check draws from its data with `--seed`.
     pub(crate) fn note_unused_with_data(&self, seed_read: bool) {
         let paper = FreshData::default();
         let given = [
-            ("--policy", self.policy != Path::new(FRESH_POLICY)),
+            ("--policy", self.policy != Path::new(DEFAULT_POLICY)),
             ("--play-minutes", self.play_minutes != paper.play_minutes),
             ("--rollouts", self.rollouts != paper.rollouts),
             ("--seed", !seed_read && self.seed != paper.seed),

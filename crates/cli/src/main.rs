@@ -199,10 +199,12 @@ impl FileKind {
         let mut file = std::fs::File::open(path).map_err(read_err)?;
         let mut head = [0u8; 4096];
         let n = file.read(&mut head).map_err(read_err)?;
-        match head[..n].iter().find(|b| !b.is_ascii_whitespace()) {
-            None if n < head.len() => return Ok(true),
-            Some(b'{') | None => {}
-            Some(_) => return Ok(false),
+        if head[..n]
+            .iter()
+            .find(|b| !b.is_ascii_whitespace())
+            .is_some_and(|b| *b != b'{')
+        {
+            return Ok(false);
         }
         let mut bytes = head[..n].to_vec();
         file.read_to_end(&mut bytes).map_err(read_err)?;

@@ -19,7 +19,7 @@ use clap::Args;
 use indicatif::ProgressBar;
 
 /// BELT's default policy, the shipped GCBC.
-const DEFAULT_POLICY: &str = "models/policy-gcbc";
+pub(crate) const DEFAULT_POLICY: &str = "models/policy-gcbc";
 
 /// Where the learned pieces are (defaults: the committed models).
 #[derive(Debug, Args, Clone)]
@@ -44,6 +44,11 @@ pub struct ModelArgs {
     /// Action model folder (`--model action`) [default: models/action-model].
     #[arg(long)]
     action_model: Option<PathBuf>,
+}
+
+/// A path flag's value, or its default.
+fn given_or(path: &Option<PathBuf>, default: &str) -> PathBuf {
+    path.clone().unwrap_or_else(|| default.into())
 }
 
 /// The default model paths are relative to the repository root: a run from elsewhere (no
@@ -80,25 +85,19 @@ impl ModelArgs {
     }
 
     fn tdc_dir(&self) -> PathBuf {
-        self.tdc.clone().unwrap_or_else(|| "models/tdc".into())
+        given_or(&self.tdc, "models/tdc")
     }
 
     fn goals_file(&self) -> PathBuf {
-        self.goals
-            .clone()
-            .unwrap_or_else(|| "models/goals.json".into())
+        given_or(&self.goals, "models/goals.json")
     }
 
     fn task_model_dir(&self) -> PathBuf {
-        self.task_model
-            .clone()
-            .unwrap_or_else(|| "models/task-model".into())
+        given_or(&self.task_model, "models/task-model")
     }
 
     fn action_model_dir(&self) -> PathBuf {
-        self.action_model
-            .clone()
-            .unwrap_or_else(|| "models/action-model".into())
+        given_or(&self.action_model, "models/action-model")
     }
 
     /// Notes each model flag given (not left to its default) that the run does not read,
@@ -140,9 +139,7 @@ impl ModelArgs {
 
     /// The policy folder: `--policy`, or the shipped GCBC.
     fn policy_dir(&self) -> PathBuf {
-        self.policy
-            .clone()
-            .unwrap_or_else(|| PathBuf::from(DEFAULT_POLICY))
+        given_or(&self.policy, DEFAULT_POLICY)
     }
 
     /// Loads the models the run uses: the TDC where `need_tdc`, the task and action models of
@@ -294,12 +291,14 @@ impl PlannerArgs {
     }
 
     fn config(&self) -> PlannerConfig {
-        let paper = PlannerConfig::default();
-        PlannerConfig {
-            samples: self.samples.unwrap_or(paper.samples),
-            durations: self.durations.clone().unwrap_or(paper.durations.clone()),
-            ..paper
+        let mut cfg = PlannerConfig::default();
+        if let Some(samples) = self.samples {
+            cfg.samples = samples;
         }
+        if let Some(durations) = &self.durations {
+            cfg.durations = durations.clone();
+        }
+        cfg
     }
 
     /// The flags given (not left to their defaults) that only the planners read: BELT's and

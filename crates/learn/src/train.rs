@@ -1018,8 +1018,10 @@ pub fn train_on_data(
             check_resume(dir, &old, &base_cfg)?;
             // Other steps are allowed (training on, or stopping sooner), but a cosine rate
             // is a function of the total: the steps trained had another schedule.
-            let trains_on = *step < cfg.steps;
-            if let (Some(f), true) = (cfg.lr_final, old.train.steps != cfg.steps && trains_on) {
+            if let Some(f) = cfg.lr_final
+                && old.train.steps != cfg.steps
+                && *step < cfg.steps
+            {
                 tracing::warn!(
                     "resuming a run of {old_steps} steps at step {step} to train to {}: its \
                      cosine learning rate (lr {} to lr_final {f}) is drawn over the new total, \
