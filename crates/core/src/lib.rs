@@ -36,8 +36,8 @@ mod tree;
 
 pub use error::{BoxError, ConfigError, PlanError, SelectError};
 pub use planner::{
-    Belt, MAX_DURATION, PhaseTimes, PlanResult, PlanStats, PlanStatus, PlannerConfig, Solution,
-    StopReason, selection_cost,
+    Belt, MAX_DURATION, PAPER_DURATIONS, PhaseTimes, PlanResult, PlanStats, PlanStatus,
+    PlannerConfig, Solution, StopReason, selection_cost,
 };
 pub use propagator::{Edge, EdgeKind, Propagator};
 pub use selector::{NearestL2, Selector, SelectorKind, TdcCutoff, Uniform};

@@ -11,6 +11,9 @@ use std::time::{Duration, Instant};
 /// an edge's states are kept in memory, so a mistyped duration must not exhaust it.
 pub const MAX_DURATION: u32 = 108_000;
 
+/// The paper's edge durations T (control steps), the planner's by default.
+pub const PAPER_DURATIONS: [u32; 3] = [32, 64, 96];
+
 /// Planner parameters. Defaults are the paper's: 2500 samples, durations {32, 64, 96}.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
@@ -80,7 +83,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             samples: 2500,
-            durations: vec![32, 64, 96],
+            durations: PAPER_DURATIONS.to_vec(),
             time_budget: None,
             stop_at_first_solution: false,
             expand_solutions: false,

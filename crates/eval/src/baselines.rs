@@ -272,16 +272,22 @@ pub struct CemConfig {
 }
 
 impl CemConfig {
-    /// A configuration spending `edges` edge rollouts on a chain of `stages` tasks, in
-    /// `iterations` rounds (the BELT comparison: `edges` = BELT's samples), with the paper's
-    /// durations 32, 64 and 96 (an evaluation gives its planner's instead).
-    pub fn with_budget(edges: usize, stages: usize, iterations: usize, seed: u64) -> Self {
+    /// A configuration spending `edges` edge rollouts of the `durations` on a chain of
+    /// `stages` tasks, in `iterations` rounds (the BELT comparison: `edges` and `durations`
+    /// are BELT's samples and durations).
+    pub fn with_budget(
+        edges: usize,
+        stages: usize,
+        iterations: usize,
+        durations: Vec<u32>,
+        seed: u64,
+    ) -> Self {
         let population = (edges / (stages.max(1) * iterations.max(1))).max(2);
         Self {
             iterations: iterations.max(1),
             population,
             elites: (population / 10).max(2),
-            durations: vec![32, 64, 96],
+            durations,
             min_std: 0.05,
             refit: CemRefit::Successful,
             seed,

@@ -290,14 +290,18 @@ const CEM_REFIT: &str = "cem_refit";
 /// written before it drew 32, 64 and 96 whatever the run's durations were.
 const CEM_DURATIONS: &str = "cem_durations";
 
-/// Whether `r` is a CEM record drawn from 32, 64 and 96 in a run whose planner durations
-/// were others: a record of other edges than CEM now draws in that run.
-fn cem_at_other_durations(r: &EvalRecord) -> bool {
-    matches!(Method::parse(&r.method, 64.0), Ok(Method::Cem { .. }))
-        && r.settings.as_ref().is_some_and(|s| {
-            s.get(CEM_DURATIONS).is_none()
-                && s["planner"]["durations"] != serde_json::json!([32, 64, 96])
-        })
+/// The planner durations of `r`'s run where `r` is a CEM record drawn from 32, 64 and 96
+/// and they were others: a record of other edges than CEM now draws in that run.
+fn cem_at_other_durations(r: &EvalRecord) -> Option<&serde_json::Value> {
+    if !matches!(Method::parse(&r.method, 64.0), Ok(Method::Cem { .. })) {
+        return None;
+    }
+    let s = r
+        .settings
+        .as_ref()
+        .filter(|s| s.get(CEM_DURATIONS).is_none())?;
+    let durations = &s["planner"]["durations"];
+    (*durations != serde_json::json!(belt_core::PAPER_DURATIONS)).then_some(durations)
 }
 
 /// Settings shared by every method of one evaluation.
@@ -535,10 +539,15 @@ pub fn run_one(
                 } else {
                     CemRefit::Successful
                 },
-                // BELT's durations: the same edges to choose from as the planner it is
-                // compared with.
-                durations: cfg.planner.durations.clone(),
-                ..CemConfig::with_budget(cfg.planner.samples, tasks.len(), cfg.cem_iterations, seed)
+                // BELT's budget and durations: the same edges to choose from as the planner
+                // it is compared with.
+                ..CemConfig::with_budget(
+                    cfg.planner.samples,
+                    tasks.len(),
+                    cfg.cem_iterations,
+                    cfg.planner.durations.clone(),
+                    seed,
+                )
             };
             let out = cem(&problem, policy, &models.goals, prop.as_mut(), &ccfg)?;
             rec.plan_seconds = Some(t0.elapsed().as_secs_f64());
@@ -969,15 +978,13 @@ fn check_resumable(
             m = r.method
         )));
     }
-    if let Some(r) = records.iter().find(|r| cem_at_other_durations(r)) {
+    if let Some((method, durations)) = records
+        .iter()
+        .find_map(|r| Some((&r.method, cem_at_other_durations(r)?)))
+    {
         return Err(refuse(format!(
-            "its {} records were written when CEM drew its edges from 32, 64 and 96 steps \
-             whatever the run's durations ({} there); CEM now draws the run's",
-            r.method,
-            r.settings
-                .as_ref()
-                .map_or(serde_json::Value::Null, |s| s["planner"]["durations"]
-                    .clone())
+            "its {method} records were written when CEM drew its edges from 32, 64 and 96 \
+             steps whatever the run's durations ({durations} there); CEM now draws the run's"
         )));
     }
     let want = run_settings(models, cfg);

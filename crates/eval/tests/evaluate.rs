@@ -122,7 +122,7 @@ fn scripted_goals_complete_the_chain_and_cem_spends_its_budget() {
         sg.goals[1][6]
     );
     let mut prop = SimPropagator::new(m.policy.clone()).unwrap();
-    let cfg = CemConfig::with_budget(16, 2, 2, 3);
+    let cfg = CemConfig::with_budget(16, 2, 2, belt_core::PAPER_DURATIONS.to_vec(), 3);
     let out = cem(&problem, &m.policy, &m.goals, &mut prop, &cfg).unwrap();
     assert_eq!(out.edges_rolled, 16);
     assert_eq!(out.edges.len(), 2);
@@ -220,7 +220,7 @@ fn cem_refits_to_successful_sequences_by_default_and_to_progress_on_request() {
         };
         let cfg = CemConfig {
             refit,
-            ..CemConfig::with_budget(300, 1, 3, 7)
+            ..CemConfig::with_budget(300, 1, 3, belt_core::PAPER_DURATIONS.to_vec(), 7)
         };
         let out = cem(&problem, &m.policy, &m.goals, &mut prop, &cfg).unwrap();
         assert_eq!(prop.goals.len(), 300);
